@@ -1,0 +1,351 @@
+"""Hidden Markov model with per-state, per-AP Gaussian RSS emissions."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from greenloc.errors import GreenlocError
+from greenloc.hmm import _kernels
+from greenloc.hmm._validation import as_batch, check_evidence, check_params
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+class GaussianHMM:
+    """HMM over locations with independent Gaussian RSS emissions per access point.
+
+    The estimator follows hmmlearn: parameters are attributes ending in ``_``; they
+    are set by :meth:`fit` (supervised, from labelled sequences) or directly (see
+    :meth:`from_params`).
+
+    Parameters
+    ----------
+    min_std_db : float, default 1.0
+        Floor on the emission standard deviations estimated by :meth:`fit` (dBm).
+    smoothing : float, default 1.0
+        Additive (Laplace) pseudo-count per transition used by :meth:`fit`.
+    min_samples : int, default 2
+        A (state, AP) pair needs at least this many readings in :meth:`fit` to get
+        its own Gaussian; otherwise it gets the AP's house-wide Gaussian, which
+        favours no state over another.
+
+    Attributes
+    ----------
+    startprob_ : ndarray of shape (n_states,)
+        Initial state distribution.
+    transmat_ : ndarray of shape (n_states, n_states)
+        Row-stochastic transition matrix, ``transmat_[i, j] = P(j | i)``.
+    means_ : ndarray of shape (n_states, n_aps)
+        Emission means in dBm. A column of NaN marks an AP with no model in any
+        state: its readings are then left out, as if missing.
+    stds_ : ndarray of shape (n_states, n_aps)
+        Emission standard deviations in dB (positive).
+
+    Notes
+    -----
+    ``X`` is one sequence of shape (T, M) or a batch (B, T, M) of equal-length
+    sequences; NaN means the AP did not hear that packet and its term is left out
+    of the emission likelihood for that step. ``evidence`` adds per-step per-state
+    log-likelihoods (same leading shape as the posteriors): ``-inf`` everywhere but
+    one state pins a hard oracle label, finite values carry a weak sensor.
+    """
+
+    startprob_: FloatArray
+    transmat_: FloatArray
+    means_: FloatArray
+    stds_: FloatArray
+
+    def __init__(self, *, min_std_db: float = 1.0, smoothing: float = 1.0,
+                 min_samples: int = 2) -> None:
+        if not min_std_db > 0:
+            raise GreenlocError(f"min_std_db must be positive, got {min_std_db!r}")
+        if not smoothing >= 0:
+            raise GreenlocError(f"smoothing must be >= 0, got {smoothing!r}")
+        if min_samples < 1:
+            raise GreenlocError(f"min_samples must be >= 1, got {min_samples!r}")
+        self.min_std_db = float(min_std_db)
+        self.smoothing = float(smoothing)
+        self.min_samples = int(min_samples)
+
+    # ----------------------------------------------------------------- set-up
+    @classmethod
+    def from_params(cls, startprob: ArrayLike, transmat: ArrayLike, means: ArrayLike,
+                    stds: ArrayLike, **kwargs: float) -> GaussianHMM:
+        """Build a model from its parameters (validated)."""
+        model = cls(**kwargs)  # type: ignore[arg-type]
+        model.startprob_ = np.array(startprob, dtype=np.float64)
+        model.transmat_ = np.array(transmat, dtype=np.float64)
+        model.means_ = np.array(means, dtype=np.float64)
+        model.stds_ = np.array(stds, dtype=np.float64)
+        model.check()
+        return model
+
+    def copy(self) -> GaussianHMM:
+        """An independent copy (parameters copied, not shared)."""
+        self._require_params()
+        return GaussianHMM.from_params(self.startprob_, self.transmat_, self.means_,
+                                       self.stds_, min_std_db=self.min_std_db,
+                                       smoothing=self.smoothing,
+                                       min_samples=self.min_samples)
+
+    @property
+    def n_states(self) -> int:
+        """Number of hidden states (locations)."""
+        self._require_params()
+        return int(self.startprob_.shape[0])
+
+    @property
+    def n_aps(self) -> int:
+        """Number of access points (emission dimensions)."""
+        self._require_params()
+        return int(self.means_.shape[1])
+
+    def check(self) -> None:
+        """Validate the parameters; raise :class:`GreenlocError` saying what is wrong."""
+        self._require_params()
+        check_params(self.startprob_, self.transmat_, self.means_, self.stds_)
+
+    def _require_params(self) -> None:
+        missing = [a for a in ("startprob_", "transmat_", "means_", "stds_")
+                   if not hasattr(self, a)]
+        if missing:
+            raise GreenlocError(
+                f"GaussianHMM has no {', '.join(missing)}: call fit() or from_params() first")
+
+    # -------------------------------------------------------------- inference
+    def emission_loglik(self, X: ArrayLike, evidence: ArrayLike | None = None) -> FloatArray:
+        """Per-step per-state emission log-likelihood (plus ``evidence``), (T, N) or (B, T, N)."""
+        x, single = self._prepare(X)
+        logb = self._logb(x, evidence)
+        return logb[0] if single else logb
+
+    def score_samples(self, X: ArrayLike,
+                      evidence: ArrayLike | None = None) -> tuple[FloatArray | float, FloatArray]:
+        """Log-likelihood and posterior marginals, as hmmlearn's ``score_samples``.
+
+        Returns
+        -------
+        logprob : float or ndarray of shape (B,)
+        posteriors : ndarray of shape (T, N) or (B, T, N)
+        """
+        x, single = self._prepare(X)
+        logb = self._logb(x, evidence)
+        post = np.empty_like(logb)
+        loglik = np.empty(logb.shape[0])
+        status = np.empty(logb.shape[0], dtype=np.int64)
+        _kernels.forward_backward(logb, self.startprob_, self.transmat_, post, loglik, status)
+        self._raise_on_impossible(status)
+        if single:
+            return float(loglik[0]), post[0]
+        return loglik, post
+
+    def predict_proba(self, X: ArrayLike, evidence: ArrayLike | None = None) -> FloatArray:
+        """Posterior marginals P(state_t | X, evidence) by forward-backward."""
+        return self.score_samples(X, evidence)[1]
+
+    def score(self, X: ArrayLike, evidence: ArrayLike | None = None) -> float | FloatArray:
+        """Log-likelihood of ``X`` (one float, or one per sequence of a batch)."""
+        x, single = self._prepare(X)
+        logb = self._logb(x, evidence)
+        loglik = np.empty(logb.shape[0])
+        status = np.empty(logb.shape[0], dtype=np.int64)
+        _kernels.forward_loglik(logb, self.startprob_, self.transmat_, loglik, status)
+        self._raise_on_impossible(status)
+        return float(loglik[0]) if single else loglik
+
+    def decode(self, X: ArrayLike, evidence: ArrayLike | None = None
+               ) -> tuple[float | FloatArray, IntArray]:
+        """Viterbi: log-probability of the best path and the path itself."""
+        x, single = self._prepare(X)
+        logb = self._logb(x, evidence)
+        paths = np.empty(logb.shape[:2], dtype=np.int64)
+        logprob = np.empty(logb.shape[0])
+        status = np.empty(logb.shape[0], dtype=np.int64)
+        with np.errstate(divide="ignore"):
+            log_start = np.log(self.startprob_)
+            log_trans = np.log(self.transmat_)
+        _kernels.viterbi(logb, log_start, log_trans, paths, logprob, status)
+        self._raise_on_impossible(status)
+        if single:
+            return float(logprob[0]), paths[0]
+        return logprob, paths
+
+    def predict(self, X: ArrayLike, algorithm: Literal["map", "viterbi"] = "map",
+                evidence: ArrayLike | None = None) -> IntArray:
+        """Most likely states: per-step posterior argmax ("map") or best path ("viterbi")."""
+        if algorithm == "map":
+            return np.asarray(np.argmax(self.predict_proba(X, evidence), axis=-1), dtype=np.int64)
+        if algorithm == "viterbi":
+            return self.decode(X, evidence)[1]
+        raise GreenlocError(f"algorithm must be 'map' or 'viterbi', got {algorithm!r}")
+
+    # ---------------------------------------------------------------- sampling
+    def sample(self, n_steps: int, rng: np.random.Generator | int | None = None
+               ) -> tuple[FloatArray, IntArray]:
+        """Draw one sequence: RSS (n_steps, M) in dBm and the states (n_steps,)."""
+        self.check()
+        if n_steps < 1:
+            raise GreenlocError(f"n_steps must be >= 1, got {n_steps!r}")
+        gen = np.random.default_rng(rng)
+        states = np.empty(n_steps, dtype=np.int64)
+        cum = np.cumsum(self.transmat_, axis=1)
+        states[0] = gen.choice(self.n_states, p=self.startprob_)
+        u = gen.random(n_steps)
+        for t in range(1, n_steps):
+            row = cum[states[t - 1]]
+            states[t] = min(int(np.searchsorted(row, u[t] * row[-1], side="right")),
+                            self.n_states - 1)
+        noise = gen.standard_normal((n_steps, self.n_aps))
+        X = self.means_[states] + self.stds_[states] * noise
+        return X, states
+
+    # ----------------------------------------------------------------- fitting
+    def fit(self, sequences: ArrayLike | Sequence[ArrayLike],
+            states: ArrayLike | Sequence[ArrayLike], n_states: int | None = None
+            ) -> GaussianHMM:
+        """Supervised maximum-likelihood fit from labelled sequences.
+
+        Parameters
+        ----------
+        sequences : array (T, M) or list of arrays (T_i, M)
+            RSS in dBm, NaN where missing.
+        states : array (T,) or list of arrays (T_i,)
+            State index per step; -1 marks an unlabelled step (ignored for emissions,
+            and a break in the chain for transitions).
+        n_states : int, optional
+            Number of states; default: the largest label + 1.
+
+        Emissions: per state and AP, the mean and standard deviation (floored at
+        ``min_std_db``) of the labelled readings; a pair with fewer than
+        ``min_samples`` readings gets the AP's house-wide Gaussian; an AP never heard
+        gets a NaN column (left out everywhere). Transitions: counts of consecutive
+        labelled steps plus ``smoothing``, rows normalised. Start: label counts of
+        the first labelled step of each sequence plus ``smoothing``.
+        """
+        seqs, labs = _as_labelled_list(sequences, states)
+        n_aps = seqs[0].shape[1]
+        max_label = max((int(lab.max()) for lab in labs if lab.size), default=-1)
+        n = int(n_states) if n_states is not None else max_label + 1
+        if n < 1 or max_label >= n:
+            raise GreenlocError(
+                f"n_states={n} is too small for the labels (largest label {max_label})")
+        x_all = np.concatenate(seqs)
+        s_all = np.concatenate(labs)
+        keep = s_all >= 0
+        x_lab, s_lab = x_all[keep], s_all[keep]
+        if x_lab.shape[0] == 0:
+            raise GreenlocError("fit() got no labelled step (every label is -1)")
+        self.means_, self.stds_ = _fit_emissions(x_lab, s_lab, n, n_aps, self.min_std_db,
+                                                 self.min_samples)
+        self.transmat_ = _fit_transitions(labs, n, self.smoothing)
+        first = np.zeros(n)
+        for lab in labs:
+            valid = lab[lab >= 0]
+            if valid.size:
+                first[valid[0]] += 1.0
+        first += max(self.smoothing, 1e-12)
+        self.startprob_ = first / first.sum()
+        self.check()
+        return self
+
+    # ---------------------------------------------------------------- helpers
+    def _prepare(self, X: ArrayLike) -> tuple[FloatArray, bool]:
+        self.check()
+        return as_batch(X, self.n_aps)
+
+    def _logb(self, x: FloatArray, evidence: ArrayLike | None) -> FloatArray:
+        ev = (np.empty((0, 0, 0)) if evidence is None
+              else check_evidence(evidence, x.shape[0], x.shape[1], self.n_states))
+        logb = np.empty((x.shape[0], x.shape[1], self.n_states))
+        _kernels.emission_loglik(x, self.means_, self.stds_, ev, logb)
+        return logb
+
+    @staticmethod
+    def _raise_on_impossible(status: IntArray) -> None:
+        bad = np.flatnonzero(status != _kernels.STATUS_OK)
+        if bad.size:
+            raise GreenlocError(
+                f"sequence(s) {bad.tolist()[:10]} have zero probability under the model: the "
+                "evidence pins a state that the transitions cannot reach (check oracle labels "
+                "against transmat_ and startprob_)")
+
+    def __repr__(self) -> str:
+        if hasattr(self, "means_"):
+            return f"GaussianHMM(n_states={self.n_states}, n_aps={self.n_aps})"
+        return "GaussianHMM(unfitted)"
+
+
+def _as_labelled_list(sequences: ArrayLike | Sequence[ArrayLike],
+                      states: ArrayLike | Sequence[ArrayLike]
+                      ) -> tuple[list[FloatArray], list[IntArray]]:
+    if isinstance(sequences, np.ndarray) and sequences.ndim == 2:
+        seq_list: list[ArrayLike] = [sequences]
+        lab_list: list[ArrayLike] = [states]  # type: ignore[list-item]
+    else:
+        seq_list = list(sequences)  # type: ignore[arg-type]
+        lab_list = list(states)  # type: ignore[arg-type]
+    if not seq_list:
+        raise GreenlocError("fit() needs at least one sequence")
+    if len(seq_list) != len(lab_list):
+        raise GreenlocError(
+            f"fit() got {len(seq_list)} sequences but {len(lab_list)} label arrays")
+    seqs, labs = [], []
+    for i, (s, lab) in enumerate(zip(seq_list, lab_list, strict=True)):
+        xs = np.asarray(s, dtype=np.float64)
+        ls = np.asarray(lab)
+        if xs.ndim != 2 or ls.ndim != 1 or xs.shape[0] != ls.shape[0]:
+            raise GreenlocError(
+                f"sequence {i}: RSS must be (T, M) and labels (T,), got {xs.shape} and {ls.shape}")
+        if not np.issubdtype(ls.dtype, np.integer):
+            raise GreenlocError(f"sequence {i}: labels must be integers, got {ls.dtype}")
+        if np.isinf(xs).any():
+            raise GreenlocError(f"sequence {i}: RSS holds inf; use NaN for a missing reading")
+        if seqs and xs.shape[1] != seqs[0].shape[1]:
+            raise GreenlocError(
+                f"sequence {i} has {xs.shape[1]} APs, sequence 0 has {seqs[0].shape[1]}")
+        if (ls < -1).any():
+            raise GreenlocError(f"sequence {i}: labels must be >= 0, or -1 for unlabelled")
+        seqs.append(xs)
+        labs.append(ls.astype(np.int64))
+    return seqs, labs
+
+
+def _fit_emissions(x: FloatArray, s: IntArray, n_states: int, n_aps: int, min_std: float,
+                   min_samples: int) -> tuple[FloatArray, FloatArray]:
+    means = np.full((n_states, n_aps), np.nan)
+    stds = np.full((n_states, n_aps), np.nan)
+    for k in range(n_aps):
+        col = x[:, k]
+        heard = ~np.isnan(col)
+        if not heard.any():
+            stds[:, k] = min_std  # AP never heard: NaN means leave it out everywhere
+            continue
+        pooled_mean = float(col[heard].mean())
+        pooled_std = max(float(col[heard].std()), min_std)
+        counts = np.bincount(s[heard], minlength=n_states).astype(np.float64)
+        sums = np.bincount(s[heard], weights=col[heard], minlength=n_states)
+        sq = np.bincount(s[heard], weights=col[heard] ** 2, minlength=n_states)
+        ok = counts >= min_samples
+        mu = np.where(ok, sums / np.maximum(counts, 1), pooled_mean)
+        var = np.where(ok, sq / np.maximum(counts, 1) - mu**2, pooled_std**2)
+        means[:, k] = mu
+        stds[:, k] = np.maximum(np.sqrt(np.maximum(var, 0.0)), min_std)
+    return means, stds
+
+
+def _fit_transitions(labs: list[IntArray], n_states: int, smoothing: float) -> FloatArray:
+    counts = np.zeros((n_states, n_states))
+    for lab in labs:
+        prev, nxt = lab[:-1], lab[1:]
+        ok = (prev >= 0) & (nxt >= 0)
+        np.add.at(counts, (prev[ok], nxt[ok]), 1.0)
+    counts += smoothing
+    rows = counts.sum(axis=1, keepdims=True)
+    empty = rows[:, 0] == 0
+    counts[empty] = np.eye(n_states)[empty]  # no data, no smoothing: stay put
+    return counts / counts.sum(axis=1, keepdims=True)
