@@ -1,0 +1,117 @@
+"""The observation structures that every data source produces.
+
+A simulator (:mod:`greenloc.sim`) and a recorded dataset (:mod:`greenloc.datasets`)
+both hand the sensing environment :class:`Play` objects, so that the engine, the
+controller and the experiments never know where the data came from.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenloc.errors import GreenlocError
+
+if TYPE_CHECKING:
+    from greenloc.hmm import GaussianHMM
+
+NO_LABEL = -1
+"""State index meaning "no label at this step"."""
+
+
+@dataclass(frozen=True)
+class Play:
+    """One play of Algorithm 1: a stretch of T steps of observations.
+
+    Attributes
+    ----------
+    rss_dbm : ndarray (T, M)
+        RSS per step and AP in dBm, NaN where the AP heard nothing.
+    true_states : ndarray (T,) of int
+        Ground-truth state per step (for scoring only, never for learning),
+        ``NO_LABEL`` where unknown.
+    oracle_states : ndarray (T,) of int
+        State reported by a reliable oracle (camera, oracle cell) at each step,
+        ``NO_LABEL`` where no oracle saw the person. Available only in S1.
+    weak_loglik : ndarray (T, N) or None
+        Log-likelihood of each state from weak sensors (PIR), 0 where silent; used
+        for re-estimation only, never for inference.
+    step_s : float
+        Duration of one step in seconds (energy accounting).
+    """
+
+    rss_dbm: NDArray[np.float64]
+    true_states: NDArray[np.int64]
+    oracle_states: NDArray[np.int64]
+    weak_loglik: NDArray[np.float64] | None = None
+    step_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        t = self.rss_dbm.shape[0]
+        if self.rss_dbm.ndim != 2 or t < 1:
+            raise GreenlocError(f"Play.rss_dbm must be (T, M) with T >= 1, got {self.rss_dbm.shape}")
+        for name in ("true_states", "oracle_states"):
+            arr = getattr(self, name)
+            if arr.shape != (t,):
+                raise GreenlocError(f"Play.{name} must have shape ({t},), got {arr.shape}")
+        if self.weak_loglik is not None and self.weak_loglik.shape[0] != t:
+            raise GreenlocError(
+                f"Play.weak_loglik must have {t} rows, got shape {self.weak_loglik.shape}")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of steps T."""
+        return int(self.rss_dbm.shape[0])
+
+    @property
+    def has_oracle(self) -> bool:
+        """Whether any step carries a hard oracle label."""
+        return bool((self.oracle_states != NO_LABEL).any())
+
+
+def hard_evidence(oracle_states: NDArray[np.int64], n_states: int) -> NDArray[np.float64]:
+    """Evidence (T, N) that pins each labelled step to its state (0 there, -inf elsewhere).
+
+    Unlabelled steps carry no evidence (a row of zeros).
+    """
+    t = oracle_states.shape[0]
+    ev = np.zeros((t, n_states))
+    labelled = oracle_states != NO_LABEL
+    ev[labelled] = -np.inf
+    ev[np.flatnonzero(labelled), oracle_states[labelled]] = 0.0
+    return ev
+
+
+class PlaySource(Protocol):
+    """A deployment that hands out plays: a simulator or a recorded dataset.
+
+    ``play(index)`` must be deterministic (the same play for the same index), so
+    that runs with different controllers see the same data (common random numbers).
+    """
+
+    @property
+    def state_coords_m(self) -> NDArray[np.float64]:
+        """Coordinates of each state's centre in metres, shape (N, D)."""
+        ...
+
+    @property
+    def control(self) -> GaussianHMM:
+        """The static model the deployment starts from (never updated)."""
+        ...
+
+    @property
+    def underlying(self) -> GaussianHMM | None:
+        """The model that generated the data, where known (simulation), else None."""
+        ...
+
+    @property
+    def n_plays(self) -> int | None:
+        """How many plays there are (None: as many as asked for)."""
+        ...
+
+    def play(self, index: int) -> Play:
+        """The play number ``index`` (0-based)."""
+        ...
