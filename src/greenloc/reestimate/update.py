@@ -1,0 +1,185 @@
+"""The weighted single-step re-estimation of SPEC section 2 (one EM iteration).
+
+Each state's Gaussian per AP is blended with the Gaussian of the samples assigned
+to it by moment matching::
+
+    mu'  = (1 - w) mu + w m
+    var' = (1 - w)(var + mu^2) + w (s2 + m^2) - mu'^2
+
+with ``w`` the oracle weight and ``m``, ``s2`` the (responsibility-weighted) mean
+and variance of the samples, NaN readings left out. Transition rows with labelled
+consecutive steps are blended with the normalised pseudo-counts by the same weight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenloc.errors import GreenlocError
+from greenloc.hmm import GaussianHMM
+from greenloc.observations import NO_LABEL
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ReestimationConfig:
+    """Parameters of the weighted update.
+
+    Parameters
+    ----------
+    weight : float, default 0.7
+        Oracle weight ``w`` in [0, 1]: how much of the new samples' Gaussian enters
+        the model (the paper's value).
+    var_floor_db2 : float, default 1.0
+        Floor on the updated emission variances (dB^2).
+    min_mass : float, default 1.0
+        A (state, AP) pair is updated only when its samples carry at least this much
+        responsibility (1.0 = one hard-labelled reading).
+    update_transitions : bool, default True
+        Blend transition rows with the pseudo-counts of labelled consecutive steps.
+    keep_zero_transitions : bool, default True
+        Never give probability to a move the model holds impossible (a zero of
+        ``transmat_`` stays zero; a count there, from a faulty label, is dropped).
+    """
+
+    weight: float = 0.7
+    var_floor_db2: float = 1.0
+    min_mass: float = 1.0
+    update_transitions: bool = True
+    keep_zero_transitions: bool = True
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.weight <= 1.0:
+            raise GreenlocError(f"oracle weight must be in [0, 1], got {self.weight!r}")
+        if not self.var_floor_db2 > 0.0:
+            raise GreenlocError(f"var_floor_db2 must be positive, got {self.var_floor_db2!r}")
+        if not self.min_mass > 0.0:
+            raise GreenlocError(f"min_mass must be positive, got {self.min_mass!r}")
+
+
+def one_hot(labels: NDArray[np.int64], n_states: int) -> FloatArray:
+    """Hard labels (T,) as responsibilities (T, N); a row of zeros where unlabelled."""
+    labels = np.asarray(labels)
+    if labels.ndim != 1:
+        raise GreenlocError(f"labels must be a vector (T,), got shape {labels.shape}")
+    if ((labels < NO_LABEL) | (labels >= n_states)).any():
+        raise GreenlocError(f"labels must be in [0, {n_states}) or {NO_LABEL} for none")
+    resp = np.zeros((labels.shape[0], n_states))
+    ok = labels != NO_LABEL
+    resp[np.flatnonzero(ok), labels[ok]] = 1.0
+    return resp
+
+
+def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
+                    labels: NDArray[np.int64] | None = None,
+                    responsibilities: FloatArray | None = None,
+                    transition_labels: NDArray[np.int64] | None = None,
+                    config: ReestimationConfig | None = None) -> GaussianHMM:
+    """Return a new model: ``model`` re-estimated from one play's samples.
+
+    Parameters
+    ----------
+    model : GaussianHMM
+        The model before the update (left unchanged).
+    rss_dbm : ndarray (T, M)
+        The play's RSS, NaN where missing.
+    labels : ndarray (T,), optional
+        Hard labels (``NO_LABEL`` where none): emissions and transitions.
+    responsibilities : ndarray (T, N), optional
+        Soft labels instead of ``labels``: per-step state weights in [0, 1] (for
+        example the oracle-fused posterior of the play). Emissions only, unless
+        ``transition_labels`` are given.
+    transition_labels : ndarray (T,), optional
+        Hard labels for the transition update when ``responsibilities`` are used
+        (default: ``labels``).
+    config : ReestimationConfig, optional
+        Weight, variance floor and options.
+    """
+    cfg = config or ReestimationConfig()
+    x = np.asarray(rss_dbm, dtype=np.float64)
+    n_states, n_aps = model.n_states, model.n_aps
+    if x.ndim != 2 or x.shape[1] != n_aps:
+        raise GreenlocError(f"rss_dbm must be (T, {n_aps}), got shape {x.shape}")
+    if (labels is None) == (responsibilities is None):
+        raise GreenlocError("pass exactly one of labels= (hard) or responsibilities= (soft)")
+    if labels is not None:
+        labels = np.asarray(labels)
+        resp = one_hot(labels, n_states)
+        transition_labels = labels if transition_labels is None else transition_labels
+    else:
+        resp = np.asarray(responsibilities, dtype=np.float64)
+        if resp.shape != (x.shape[0], n_states):
+            raise GreenlocError(
+                f"responsibilities must be ({x.shape[0]}, {n_states}), got {resp.shape}")
+        if not np.all(np.isfinite(resp)) or (resp < 0).any():
+            raise GreenlocError("responsibilities must be finite and non-negative")
+    if resp.shape[0] != x.shape[0]:
+        raise GreenlocError(f"{resp.shape[0]} labels for {x.shape[0]} RSS steps")
+
+    new = model.copy()
+    new.means_, new.stds_ = _blend_emissions(model.means_, model.stds_, x, resp, cfg)
+    if cfg.update_transitions and transition_labels is not None:
+        new.transmat_ = _blend_transitions(model.transmat_, np.asarray(transition_labels), cfg)
+    new.check()
+    return new
+
+
+def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray, resp: FloatArray,
+                     cfg: ReestimationConfig) -> tuple[FloatArray, FloatArray]:
+    heard = ~np.isnan(x)
+    x0 = np.where(heard, x, 0.0)
+    mass = resp.T @ heard.astype(np.float64)            # (N, M) responsibility per pair
+    total = resp.T @ x0
+    total_sq = resp.T @ (x0 * x0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = total / mass
+        s2 = np.maximum(total_sq / mass - m * m, 0.0)
+    update = mass >= cfg.min_mass
+    w = cfg.weight
+    mu, var = means.copy(), stds**2
+    known = ~np.isnan(means)
+    blend = update & known
+    new_mu = np.where(blend, (1 - w) * mu + w * m, mu)
+    # the moment-matching formula of the docstring, in its cancellation-free form
+    new_var = np.where(blend, (1 - w) * var + w * s2 + w * (1 - w) * (mu - m) ** 2, var)
+    # an AP modelled nowhere so far: states with samples take them, the others the
+    # play's house-wide Gaussian of that AP, so that no state is favoured
+    learn = update & ~known
+    for k in np.flatnonzero(learn.any(axis=0)):
+        col = x[heard[:, k], k]
+        pooled_mu = float(col.mean())
+        pooled_var = max(float(col.var()), cfg.var_floor_db2)
+        new_mu[:, k] = np.where(learn[:, k], m[:, k], pooled_mu)
+        new_var[:, k] = np.where(learn[:, k], s2[:, k], pooled_var)
+    new_var = np.maximum(new_var, cfg.var_floor_db2)
+    stds_out = np.where(np.isnan(new_mu), stds, np.sqrt(new_var))
+    return new_mu, stds_out
+
+
+def transition_counts(labels: NDArray[np.int64], n_states: int) -> FloatArray:
+    """Counts of moves i -> j between consecutive labelled steps."""
+    prev, nxt = labels[:-1], labels[1:]
+    ok = (prev != NO_LABEL) & (nxt != NO_LABEL)
+    counts = np.zeros((n_states, n_states))
+    np.add.at(counts, (prev[ok], nxt[ok]), 1.0)
+    return counts
+
+
+def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
+                       cfg: ReestimationConfig) -> FloatArray:
+    n = transmat.shape[0]
+    if labels.shape[0] and ((labels < NO_LABEL) | (labels >= n)).any():
+        raise GreenlocError(f"transition labels must be in [0, {n}) or {NO_LABEL} for none")
+    counts = transition_counts(labels, n)
+    if cfg.keep_zero_transitions:
+        counts[transmat == 0.0] = 0.0
+    row_sum = counts.sum(axis=1, keepdims=True)
+    rows = row_sum[:, 0] > 0
+    out = transmat.copy()
+    w = cfg.weight
+    out[rows] = (1 - w) * transmat[rows] + w * counts[rows] / row_sum[rows]
+    return out / out.sum(axis=1, keepdims=True)
