@@ -1,0 +1,43 @@
+"""Simulated deployments of the paper's section 4: layouts, radio, plays.
+
+It knows no controller: it produces :class:`greenloc.observations.Play` objects
+through :class:`SimulatedSource`, a :class:`greenloc.observations.PlaySource`.
+"""
+
+from greenloc.sim.deployment import (
+    MIN_TRANSITION_PROB,
+    SeedLike,
+    SimulatedDeployment,
+    SimulatedSource,
+    child_seed,
+    estimate_gaussians,
+    make_source,
+    noisy_transmat,
+)
+from greenloc.sim.layout import CELL_SIZE_M, Layout, random_walk_layout
+from greenloc.sim.radio import (
+    PathLossModel,
+    awgn,
+    awgn_noise_variance,
+    distances_m,
+    place_aps,
+)
+
+__all__ = [
+    "CELL_SIZE_M",
+    "MIN_TRANSITION_PROB",
+    "Layout",
+    "PathLossModel",
+    "SeedLike",
+    "SimulatedDeployment",
+    "SimulatedSource",
+    "awgn",
+    "awgn_noise_variance",
+    "child_seed",
+    "distances_m",
+    "estimate_gaussians",
+    "make_source",
+    "noisy_transmat",
+    "place_aps",
+    "random_walk_layout",
+]
