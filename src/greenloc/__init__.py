@@ -7,7 +7,9 @@ re-estimate the model online.
 
 from importlib.metadata import PackageNotFoundError, version
 
+from greenloc.envs import ENV_ID, SensingEnv, register_envs
 from greenloc.errors import GreenlocError
+from greenloc.experiments import run_adaptive
 from greenloc.hmm import GaussianHMM
 
 try:
@@ -15,4 +17,6 @@ try:
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
 
-__all__ = ["GaussianHMM", "GreenlocError", "__version__"]
+register_envs()
+
+__all__ = ["ENV_ID", "GaussianHMM", "GreenlocError", "SensingEnv", "__version__", "run_adaptive"]

@@ -52,7 +52,8 @@ class Play:
     def __post_init__(self) -> None:
         t = self.rss_dbm.shape[0]
         if self.rss_dbm.ndim != 2 or t < 1:
-            raise GreenlocError(f"Play.rss_dbm must be (T, M) with T >= 1, got {self.rss_dbm.shape}")
+            raise GreenlocError(
+                f"Play.rss_dbm must be (T, M) with T >= 1, got {self.rss_dbm.shape}")
         for name in ("true_states", "oracle_states"):
             arr = getattr(self, name)
             if arr.shape != (t,):

@@ -11,12 +11,12 @@ import pytest
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
 from greenloc.observations import NO_LABEL, Play
+from greenloc.seeding import child_seed
 from greenloc.sim import (
     PathLossModel,
     SimulatedDeployment,
     SimulatedSource,
     awgn_noise_variance,
-    child_seed,
     distances_m,
     make_source,
 )

@@ -6,10 +6,8 @@ through :class:`SimulatedSource`, a :class:`greenloc.observations.PlaySource`.
 
 from greenloc.sim.deployment import (
     MIN_TRANSITION_PROB,
-    SeedLike,
     SimulatedDeployment,
     SimulatedSource,
-    child_seed,
     estimate_gaussians,
     make_source,
     noisy_transmat,
@@ -28,12 +26,10 @@ __all__ = [
     "MIN_TRANSITION_PROB",
     "Layout",
     "PathLossModel",
-    "SeedLike",
     "SimulatedDeployment",
     "SimulatedSource",
     "awgn",
     "awgn_noise_variance",
-    "child_seed",
     "distances_m",
     "estimate_gaussians",
     "make_source",

@@ -9,7 +9,6 @@ one oracle coverage. See ``docs/simulation.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -19,6 +18,14 @@ from numpy.typing import NDArray
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
 from greenloc.observations import NO_LABEL, Play
+from greenloc.seeding import (
+    DEPLOYMENT_STREAM,
+    PLAYS_STREAM,
+    Seed,
+    as_seed_sequence,
+    child_rng,
+    child_seed,
+)
 from greenloc.sim.layout import Layout, random_walk_layout
 from greenloc.sim.radio import PathLossModel, awgn, awgn_noise_variance, distances_m, place_aps
 
@@ -289,41 +296,6 @@ class SimulatedDeployment:
                     step_s=1.0)
 
 
-SeedLike = int | Sequence[int] | np.random.SeedSequence
-"""A seed for plays: an int, a sequence of ints (entropy) or a SeedSequence."""
-
-
-def _as_seed_sequence(seed: SeedLike) -> np.random.SeedSequence:
-    """A fresh SeedSequence equal to ``seed`` (never the caller's object: no shared state)."""
-    if isinstance(seed, np.random.SeedSequence):
-        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key,
-                                      pool_size=seed.pool_size)
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-        if seed < 0:
-            raise GreenlocError(f"seed must be >= 0, got {seed}")
-        return np.random.SeedSequence(int(seed))
-    try:
-        parts = tuple(seed)  # type: ignore[arg-type]
-    except TypeError:
-        raise GreenlocError(
-            f"seed must be an int, a sequence of ints or a SeedSequence, got {seed!r}") from None
-    if not parts or not all(isinstance(p, int | np.integer) and not isinstance(p, bool)
-                            and p >= 0 for p in parts):
-        raise GreenlocError(f"seed must be an int or a sequence of ints >= 0, got {seed!r}")
-    return np.random.SeedSequence([int(p) for p in parts])
-
-
-def child_seed(seed: SeedLike, key: int) -> np.random.SeedSequence:
-    """Child ``key`` of ``seed``: ``SeedSequence(entropy, spawn_key=spawn_key + (key,))``.
-
-    This is the ``key``-th child that ``seed.spawn`` would give, derived without
-    advancing any spawn counter, so it is the same however often it is asked for.
-    """
-    ss = _as_seed_sequence(seed)
-    return np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, int(key)),
-                                  pool_size=ss.pool_size)
-
-
 @dataclass(frozen=True, eq=False)
 class SimulatedSource:
     """A :class:`~greenloc.observations.PlaySource` over a simulated deployment.
@@ -351,12 +323,12 @@ class SimulatedSource:
     deployment: SimulatedDeployment
     coverage: float
     n_steps: int = 100
-    seed: SeedLike = 0
+    seed: Seed = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "coverage", _check_coverage(self.coverage))
         object.__setattr__(self, "n_steps", _check_int("n_steps", self.n_steps, 1))
-        object.__setattr__(self, "_seed_seq", _as_seed_sequence(self.seed))
+        object.__setattr__(self, "_seed_seq", as_seed_sequence(self.seed))
 
     @property
     def state_coords_m(self) -> FloatArray:
@@ -403,7 +375,7 @@ class SimulatedSource:
 
 
 def make_source(*, n_cells: int = 20, n_aps: int = 6, coverage: float = 0.5,
-                n_steps: int = 100, seed: SeedLike = 0, **deployment_options: Any
+                n_steps: int = 100, seed: Seed = 0, **deployment_options: Any
                 ) -> SimulatedSource:
     """A simulated deployment and its play source from one seed.
 
@@ -420,5 +392,6 @@ def make_source(*, n_cells: int = 20, n_aps: int = 6, coverage: float = 0.5,
     ``self_weight``, ``neighbour_weight``, ``min_std_db``).
     """
     deployment = SimulatedDeployment.generate(
-        n_cells, n_aps, np.random.default_rng(child_seed(seed, 0)), **deployment_options)
-    return SimulatedSource(deployment, coverage, n_steps=n_steps, seed=child_seed(seed, 1))
+        n_cells, n_aps, child_rng(seed, DEPLOYMENT_STREAM), **deployment_options)
+    return SimulatedSource(deployment, coverage, n_steps=n_steps,
+                           seed=child_seed(seed, PLAYS_STREAM))

@@ -1,0 +1,174 @@
+"""Configurations of the studies: defaults, validation, TOML in and out."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from greenloc.errors import GreenlocError
+from greenloc.experiments.adaptive import POLICIES
+
+AGENTS = ("sarsa", "q-learning", "expected-sarsa")
+LABEL_MODES = ("hard", "soft")
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """The simulation study (paper section 4): the grid, the run length, the method.
+
+    Every field is a key of the TOML config file and a command-line option of
+    ``greenloc simulate`` (``aps`` is ``--aps 5,6,7,8`` and so on).
+    """
+
+    aps: tuple[int, ...] = (5, 6, 7, 8)
+    cells: tuple[int, ...] = (10, 20, 30)
+    coverage: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    policies: tuple[str, ...] = ("greedy", "epsilon-greedy", "softmax")
+    layouts: int = 20
+    plays: int = 100
+    steps: int = 100
+    seed: int = 0
+    agent: str = "sarsa"
+    alpha: float = 0.4
+    gamma: float = 0.9
+    epsilon: float = 0.1
+    tau: float = 1.0
+    oracle_weight: float = 0.7
+    label_mode: str = "hard"
+    snr_db: float = 3.0
+    calibration_draws: int = 10
+
+    def __post_init__(self) -> None:
+        _check_positive_ints("aps", self.aps)
+        _check_positive_ints("cells", self.cells)
+        if not self.coverage:
+            raise GreenlocError("coverage needs at least one value")
+        bad = [c for c in self.coverage if not 0.0 < c <= 1.0]
+        if bad:
+            raise GreenlocError(f"coverage values must be in (0, 1], got {bad}")
+        if not self.policies:
+            raise GreenlocError("policies needs at least one value")
+        unknown = [p for p in self.policies if p not in POLICIES]
+        if unknown:
+            raise GreenlocError(
+                f"unknown policies {unknown}; choose from {', '.join(POLICIES)}")
+        for name in ("layouts", "plays", "steps", "calibration_draws"):
+            if getattr(self, name) < 1:
+                raise GreenlocError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise GreenlocError(f"seed must be >= 0, got {self.seed}")
+        if self.agent not in AGENTS:
+            raise GreenlocError(f"agent must be one of {', '.join(AGENTS)}, got {self.agent!r}")
+        if self.label_mode not in LABEL_MODES:
+            raise GreenlocError(f"label_mode must be 'hard' or 'soft', got {self.label_mode!r}")
+        _check_unit("alpha", self.alpha, open_low=True)
+        _check_unit("gamma", self.gamma)
+        _check_unit("epsilon", self.epsilon)
+        _check_unit("oracle_weight", self.oracle_weight)
+        if not self.tau > 0:
+            raise GreenlocError(f"tau must be positive, got {self.tau}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists for the axes), as written to TOML."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+def _check_positive_ints(name: str, values: tuple[int, ...]) -> None:
+    if not values:
+        raise GreenlocError(f"{name} needs at least one value")
+    if any(v < 1 for v in values):
+        raise GreenlocError(f"{name} values must be >= 1, got {list(values)}")
+
+
+def _check_unit(name: str, value: float, open_low: bool = False) -> None:
+    ok = (0.0 < value <= 1.0) if open_low else (0.0 <= value <= 1.0)
+    if not ok:
+        interval = "(0, 1]" if open_low else "[0, 1]"
+        raise GreenlocError(f"{name} must be in {interval}, got {value}")
+
+
+def coerce(cls: type, values: dict[str, Any], origin: str) -> dict[str, Any]:
+    """Check keys against the dataclass ``cls`` and convert values to the field types."""
+    known = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise GreenlocError(
+            f"{origin}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(known)}")
+    out: dict[str, Any] = {}
+    defaults = cls()
+    for key, value in values.items():
+        default = getattr(defaults, key)
+        try:
+            out[key] = _convert(default, value)
+        except (TypeError, ValueError) as exc:
+            raise GreenlocError(f"{origin}: bad value for {key!r}: {value!r} ({exc})") from None
+    return out
+
+
+def _convert(default: Any, value: Any) -> Any:
+    if isinstance(default, tuple):
+        items = value.split(",") if isinstance(value, str) else list(value)
+        kind = type(default[0]) if default else str
+        return tuple(_scalar(kind, v) for v in items if not (isinstance(v, str) and not v.strip()))
+    return _scalar(type(default), value)
+
+
+def _scalar(kind: type, value: Any) -> Any:
+    if isinstance(value, str):
+        value = value.strip()
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise ValueError("expected true or false")
+    if kind is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise ValueError("expected an integer")
+        if isinstance(value, bool):
+            raise ValueError("expected an integer")
+        return int(value)
+    if kind is float:
+        if isinstance(value, bool):
+            raise ValueError("expected a number")
+        return float(value)
+    return str(value)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML config file into a dict, with a clear error for a bad file."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise GreenlocError(f"{p}: config file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise GreenlocError(f"{p}: not valid TOML ({exc})") from None
+
+
+def read_section(config_file: str | Path | None, section: str) -> dict[str, Any] | None:
+    """The ``[section]`` table of a TOML config file, or its top level if it has none."""
+    if config_file is None:
+        return None
+    raw = read_toml(config_file)
+    table = raw.get(section)
+    return table if isinstance(table, dict) else raw
+
+
+def build_config(cls: type, file_values: dict[str, Any] | None, overrides: dict[str, Any],
+                 origin: str | Path | None = None) -> Any:
+    """Defaults of ``cls``, then a config file's values, then command-line overrides."""
+    values: dict[str, Any] = {}
+    if file_values is not None:
+        values.update(coerce(cls, file_values, str(origin or "config")))
+    values.update(coerce(cls, {k: v for k, v in overrides.items() if v is not None},
+                         "command line"))
+    return replace(cls(), **values)
+
+
+def to_toml(values: dict[str, Any]) -> str:
+    """TOML text of a config dict."""
+    return tomli_w.dumps(values)

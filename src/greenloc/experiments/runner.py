@@ -1,0 +1,129 @@
+"""Run independent tasks on local processes or a Dask cluster, resumably.
+
+Every task carries its own seed (derived from the study seed and the task's
+identity with :class:`numpy.random.SeedSequence`), so results do not depend on
+the backend, the number of workers or the order in which tasks finish.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from typing import Protocol
+
+import pandas as pd
+from tqdm.auto import tqdm
+
+from greenloc.errors import GreenlocError
+from greenloc.experiments.store import ResultStore
+
+
+class Task(Protocol):
+    """A unit of work: a stable ``key`` (file name) and a picklable call."""
+
+    @property
+    def key(self) -> str: ...
+
+    def __call__(self) -> pd.DataFrame: ...
+
+
+def default_workers() -> int:
+    """All local cores."""
+    return max(1, os.cpu_count() or 1)
+
+
+def _init_worker() -> None:
+    # one process per core: keep numba's own thread pool to one thread
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def _call(task: Task) -> pd.DataFrame:
+    return task()
+
+
+def run_tasks(tasks: Sequence[Task], store: ResultStore, *, workers: int | None = None,
+              dask_scheduler: str | None = None, progress: bool = True,
+              description: str = "tasks") -> list[str]:
+    """Run every task not yet in ``store``; save each result as soon as it is done.
+
+    Returns the keys of all tasks (finished before or now). Interrupting (Ctrl-C,
+    a killed process) loses only the tasks in flight; running again resumes.
+    """
+    keys = [t.key for t in tasks]
+    if len(set(keys)) != len(keys):
+        raise GreenlocError("task keys must be unique")
+    todo = [t for t in tasks if not store.is_done(t.key)]
+    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=description,
+               unit="task", disable=not progress, dynamic_ncols=True)
+    try:
+        for key, frame in _execute(todo, workers, dask_scheduler):
+            store.save_part(key, frame)
+            bar.update(1)
+    finally:
+        bar.close()
+    return keys
+
+
+def _execute(tasks: Sequence[Task], workers: int | None,
+             dask_scheduler: str | None) -> Iterator[tuple[str, pd.DataFrame]]:
+    if not tasks:
+        return
+    if dask_scheduler is not None:
+        yield from _execute_dask(tasks, dask_scheduler)
+        return
+    n = workers if workers is not None else default_workers()
+    if n < 1:
+        raise GreenlocError(f"workers must be >= 1, got {n}")
+    if n == 1 or len(tasks) == 1:
+        for task in tasks:
+            yield task.key, task()
+        return
+    yield from _execute_pool(tasks, n)
+
+
+def _execute_pool(tasks: Sequence[Task], n: int) -> Iterator[tuple[str, pd.DataFrame]]:
+    ctx = get_context("spawn")  # no fork of a process holding numba threads
+    with ProcessPoolExecutor(max_workers=min(n, len(tasks)), mp_context=ctx,
+                             initializer=_init_worker) as pool:
+        pending: dict[Future[pd.DataFrame], str] = {}
+        queue = list(tasks)
+        # keep a bounded number of tasks in flight so finished ones are saved early
+        limit = 2 * n
+        try:
+            while queue or pending:
+                while queue and len(pending) < limit:
+                    task = queue.pop(0)
+                    pending[pool.submit(_call, task)] = task.key
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    key = pending.pop(fut)
+                    yield key, fut.result()
+        except BaseException:
+            for fut in pending:
+                fut.cancel()
+            raise
+
+
+def _execute_dask(tasks: Sequence[Task], address: str) -> Iterator[tuple[str, pd.DataFrame]]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise GreenlocError("--dask-scheduler needs the 'distributed' package") from exc
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise GreenlocError(
+            f"cannot reach the Dask scheduler at {address!r} ({exc}); check the address "
+            "(for example tcp://host:8786) and that the scheduler is running") from None
+    try:
+        futures = {client.submit(_call, t, key=f"greenloc-{t.key}", pure=False): t.key
+                   for t in tasks}
+        for fut in as_completed(list(futures)):
+            yield futures[fut], fut.result()
+    finally:
+        client.close()
+
