@@ -1,0 +1,123 @@
+"""Atomic writing, input checks and Markdown helpers of greenloc.plots."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from matplotlib.figure import Figure
+
+import greenloc.plots
+from greenloc.errors import GreenlocError
+from greenloc.plots._io import (
+    TEMP_SUFFIX,
+    atomic_open,
+    check_records,
+    fmt_mean_std,
+    fmt_num,
+    markdown_table,
+    save_figure,
+    write_bytes,
+    write_csv,
+    write_text,
+)
+
+
+def _temps(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(TEMP_SUFFIX)]
+
+
+def test_write_text_and_bytes(tmp_path: Path) -> None:
+    path = write_text(tmp_path / "sub" / "a.md", "héllo\n")
+    assert path.read_text(encoding="utf-8") == "héllo\n"
+    write_text(path, "second")
+    assert path.read_text(encoding="utf-8") == "second"
+    write_bytes(tmp_path / "b.bin", b"\x00\x01")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+    assert _temps(tmp_path) == []
+
+
+def test_failed_writer_leaves_old_file_and_no_temp(tmp_path: Path) -> None:
+    target = tmp_path / "report.md"
+    write_text(target, "old content")
+    with pytest.raises(RuntimeError, match="boom"), atomic_open(target) as fh:
+        fh.write("partial new content")
+        raise RuntimeError("boom")
+    assert target.read_text(encoding="utf-8") == "old content"
+    assert _temps(tmp_path) == []
+
+
+def test_failed_writer_creates_nothing(tmp_path: Path) -> None:
+    target = tmp_path / "table.csv"
+
+    class Exploding(pd.DataFrame):
+        def to_csv(self, *args: object, **kwargs: object) -> None:  # type: ignore[override]
+            args[0].write("a,b\n1,")  # type: ignore[attr-defined]
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_csv(target, Exploding({"a": [1]}))
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_csv_roundtrip(tmp_path: Path) -> None:
+    frame = pd.DataFrame({"x": [1, 2], "y": [0.5, float("nan")]})
+    write_csv(tmp_path / "t.csv", frame)
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "t.csv"), frame)
+
+
+def test_save_figure(tmp_path: Path) -> None:
+    fig = Figure(figsize=(2, 1.5))
+    fig.add_subplot().plot([0, 1], [1, 0])
+    paths = save_figure(fig, tmp_path / "figures" / "fig99_test")
+    assert [p.name for p in paths] == ["fig99_test.png", "fig99_test.pdf"]
+    assert paths[0].read_bytes()[:4] == b"\x89PNG"
+    assert paths[1].read_bytes()[:4] == b"%PDF"
+    assert _temps(tmp_path) == []
+
+
+def test_bad_mode(tmp_path: Path) -> None:
+    with pytest.raises(GreenlocError), atomic_open(tmp_path / "x", "a"):
+        pass
+
+
+def test_check_records() -> None:
+    frame = pd.DataFrame({"a": [1], "b": [2]})
+    assert check_records(frame, ["a"], "things") is frame
+    with pytest.raises(GreenlocError, match=r"things lack the column\(s\) c, d"):
+        check_records(frame, ["a", "c", "d"], "things")
+    with pytest.raises(GreenlocError, match="things are empty"):
+        check_records(frame.iloc[:0], ["a"], "things")
+    with pytest.raises(GreenlocError, match="DataFrame"):
+        check_records({"a": [1]}, ["a"], "things")
+
+
+def test_markdown_helpers() -> None:
+    assert fmt_num(1.005, 1) == "1.0"
+    assert fmt_num(float("nan")) == "n/a"
+    assert fmt_num(-0.001) == "0.00"
+    assert fmt_mean_std(2.3456, 0.1) == "2.35 (0.10)"
+    md = markdown_table(["a", "b|c"], [[1, "x|y"]], ["l", "r"])
+    assert md.splitlines() == ["| a | b\\|c |", "| :--- | ---: |", "| 1 | x\\|y |"]
+
+
+def test_plots_imports_no_other_greenloc_package() -> None:
+    folder = Path(greenloc.plots.__file__).parent
+    allowed = {"greenloc.errors", "greenloc.plots"}
+    for source in folder.glob("*.py"):
+        tree = ast.parse(source.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            for name in names:
+                if name.split(".")[0] == "greenloc":
+                    assert any(name == a or name.startswith(a + ".") for a in allowed), (
+                        source.name, name)
+                assert name.split(".")[0] != "matplotlib" or name != "matplotlib.pyplot", (
+                    source.name, name)
