@@ -1,0 +1,370 @@
+"""Dataset-neutral recorded data: a house (locations and their centroids) and a
+recording (windowed RSS, ground truth, oracle and weak-sensor labels).
+
+Nothing here knows SPHERE's file layout (see :mod:`greenloc.datasets.sphere`) or
+any controller: a :class:`Recording` is plain arrays, and :meth:`Recording.to_play`
+turns a stretch of it into the :class:`~greenloc.observations.Play` every data
+source hands the sensing environment.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from greenloc.errors import GreenlocError
+from greenloc.observations import NO_LABEL, Play
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+_HOUSE_SUFFIX = "_house.json"
+
+
+@dataclass(frozen=True, eq=False)
+class House:
+    """The locations of a deployment and where they are.
+
+    Attributes
+    ----------
+    name : str
+        Name of the house (``"sphere"``).
+    locations : tuple of str
+        Location names in state order: state ``i`` of every model and label array
+        is ``locations[i]``.
+    centroids_m : ndarray (N, 3)
+        Centroid (x, y, z) of each location in metres, one frame for all floors.
+    oracle_locations : dict of str to str
+        Hard oracle sensor name (``"camera:hallway"``) -> the location it covers
+        (``"hall"``).
+    ap_names : tuple of str
+        Names of the access points of the deployment (may be empty).
+    floors : tuple of str
+        Floor of each location (``"ground"``, ``"first"``, ``"both"``), or empty.
+    """
+
+    name: str
+    locations: tuple[str, ...]
+    centroids_m: FloatArray
+    oracle_locations: dict[str, str] = field(default_factory=dict)
+    ap_names: tuple[str, ...] = ()
+    floors: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        n = len(self.locations)
+        if n == 0:
+            raise GreenlocError(f"house {self.name!r} has no locations")
+        if len(set(self.locations)) != n:
+            raise GreenlocError(f"house {self.name!r} lists a location twice: {self.locations}")
+        c = np.asarray(self.centroids_m, dtype=np.float64)
+        if c.shape != (n, 3) or not np.isfinite(c).all():
+            raise GreenlocError(
+                f"house {self.name!r}: centroids_m must be finite with shape ({n}, 3), "
+                f"got {c.shape}")
+        object.__setattr__(self, "centroids_m", c)
+        for sensor, loc in self.oracle_locations.items():
+            if loc not in self.locations:
+                raise GreenlocError(
+                    f"house {self.name!r}: oracle {sensor!r} covers unknown location {loc!r}; "
+                    f"valid locations: {', '.join(self.locations)}")
+        if self.floors and len(self.floors) != n:
+            raise GreenlocError(f"house {self.name!r}: floors must list one floor per location")
+
+    @property
+    def n_locations(self) -> int:
+        """Number of locations N."""
+        return len(self.locations)
+
+    def index(self, name: str) -> int:
+        """State index of location ``name``.
+
+        Raises
+        ------
+        GreenlocError
+            For a name the house does not know (the message lists the valid ones).
+        """
+        try:
+            return self.locations.index(name)
+        except ValueError:
+            raise GreenlocError(
+                f"unknown location {name!r} in house {self.name!r}; "
+                f"valid locations: {', '.join(self.locations)}") from None
+
+    def oracle_index(self, sensor: str) -> int:
+        """State index of the location the oracle ``sensor`` covers."""
+        try:
+            return self.index(self.oracle_locations[sensor])
+        except KeyError:
+            raise GreenlocError(
+                f"unknown oracle sensor {sensor!r} in house {self.name!r}; "
+                f"valid sensors: {', '.join(self.oracle_locations) or '(none)'}") from None
+
+    @property
+    def distance_matrix_m(self) -> FloatArray:
+        """(N, N) Euclidean distances between the location centroids in metres."""
+        d = self.centroids_m[:, None, :] - self.centroids_m[None, :, :]
+        return np.sqrt((d**2).sum(axis=-1))
+
+    def distance_m(self, i: int, j: int) -> float:
+        """Distance in metres between the centroids of locations ``i`` and ``j``."""
+        return float(self.distances_m(np.asarray([i]), np.asarray([j]))[0])
+
+    def distances_m(self, pred_idx: ArrayLike, true_idx: ArrayLike) -> FloatArray:
+        """Element-wise distances in metres between predicted and true locations.
+
+        Both arguments are integer arrays of state indices (broadcast together).
+        A pair in which either side is ``NO_LABEL`` (-1) gives NaN (not scored);
+        any other index outside ``0..N-1`` raises :class:`GreenlocError`.
+        """
+        p = np.asarray(pred_idx)
+        t = np.asarray(true_idx)
+        for what, a in (("pred_idx", p), ("true_idx", t)):
+            if a.size and not np.issubdtype(a.dtype, np.integer):
+                raise GreenlocError(f"{what} must hold integer location indices, got {a.dtype}")
+        p, t = np.broadcast_arrays(p.astype(np.int64), t.astype(np.int64))
+        n = self.n_locations
+        for what, a in (("pred_idx", p), ("true_idx", t)):
+            bad = (a != NO_LABEL) & ((a < 0) | (a >= n))
+            if bad.any():
+                raise GreenlocError(
+                    f"{what} holds {int(a[bad][0])}, not a location index of house "
+                    f"{self.name!r} (0..{n - 1}, or {NO_LABEL} for no label)")
+        missing = (p == NO_LABEL) | (t == NO_LABEL)
+        dm = self.distance_matrix_m
+        out = dm[np.where(missing, 0, p), np.where(missing, 0, t)].astype(np.float64)
+        out[missing] = np.nan
+        return out
+
+
+def available_houses() -> list[str]:
+    """Names accepted by :func:`load_house`."""
+    data = resources.files("greenloc.datasets") / "data"
+    return sorted(p.name[: -len(_HOUSE_SUFFIX)] for p in data.iterdir()
+                  if p.name.endswith(_HOUSE_SUFFIX))
+
+
+def load_house(name: str = "sphere") -> House:
+    """The house geometry shipped with greenloc (``datasets/data/<name>_house.json``)."""
+    res = resources.files("greenloc.datasets") / "data" / f"{name}{_HOUSE_SUFFIX}"
+    if not res.is_file():
+        raise GreenlocError(
+            f"unknown house {name!r}; available: {', '.join(available_houses()) or '(none)'}")
+    return house_from_dict(json.loads(res.read_text(encoding="utf-8")), source=res.name)
+
+
+def house_from_dict(doc: Mapping[str, Any], source: str = "house") -> House:
+    """Build a :class:`House` from the JSON layout of ``sphere_house.json``."""
+    try:
+        locations = tuple(str(x) for x in doc["locations"])
+        rooms = doc["rooms"]
+        centroids = np.array([rooms[loc]["centroid_m"] for loc in locations], dtype=np.float64)
+        floors = tuple(str(rooms[loc].get("floor", "")) for loc in locations)
+        oracles = {str(k): str(v) for k, v in doc.get("oracle_locations", {}).items()}
+        aps = tuple(str(a) for a in doc.get("access_points", ()))
+        name = str(doc.get("name", source))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise GreenlocError(f"{source}: malformed house description ({exc!r})") from None
+    return House(name=name, locations=locations, centroids_m=centroids,
+                 oracle_locations=oracles, ap_names=aps, floors=floors)
+
+
+def _as_int_labels(a: ArrayLike, n_windows: int, what: str, n_states: int) -> IntArray:
+    arr = np.asarray(a)
+    if arr.shape != (n_windows,):
+        raise GreenlocError(f"Recording.{what} must have shape ({n_windows},), got {arr.shape}")
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        raise GreenlocError(f"Recording.{what} must hold integer location indices")
+    arr = arr.astype(np.int64, copy=False)
+    bad = (arr != NO_LABEL) & ((arr < 0) | (arr >= n_states))
+    if bad.any():
+        raise GreenlocError(f"Recording.{what} holds {int(arr[bad][0])}, not a location index")
+    return arr
+
+
+def _combine(labels: Mapping[str, IntArray], scores: Mapping[str, NDArray[Any]],
+             n_windows: int) -> IntArray:
+    """Per window, the label of the sensor with the highest score (-1 on a tie
+    between sensors reporting different locations, or when none reported)."""
+    if not labels:
+        return np.full(n_windows, NO_LABEL, dtype=np.int64)
+    keys = sorted(labels)
+    lab = np.stack([labels[k] for k in keys])
+    sc = np.stack([np.asarray(scores[k], dtype=np.float64) if k in scores
+                   else np.ones(n_windows) for k in keys])
+    sc = np.where(lab == NO_LABEL, -np.inf, np.maximum(sc, 1e-12))
+    best = np.argmax(sc, axis=0)
+    top = sc[best, np.arange(n_windows)]
+    best_lab = lab[best, np.arange(n_windows)]
+    rival = ((sc == top[None, :]) & (lab != best_lab[None, :])).any(axis=0)
+    return np.where(np.isfinite(top) & ~rival, best_lab, NO_LABEL).astype(np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One recorded sequence cut into fixed windows.
+
+    Attributes
+    ----------
+    name : str
+        Name of the sequence (``"00001"``).
+    ap_names : tuple of str
+        Access points, in column order of ``rss_dbm``; the dataset's full list, so
+        that recordings of one dataset can be pooled.
+    window_s : float
+        Window length in seconds.
+    window_start_s : ndarray (W,)
+        Start time of each window in seconds.
+    rss_dbm : ndarray (W, M)
+        Mean RSS in dBm of the packets each AP heard in each window; NaN if the AP
+        heard none (an AP absent from the whole sequence is an all-NaN column).
+    labels : ndarray (W,) of int
+        Ground-truth location index per window, ``-1`` where not labelled.
+    oracle_labels : dict of str to ndarray (W,) of int
+        Per hard oracle sensor (``"camera:kitchen"``): the location index that
+        sensor reports in each window, ``-1`` when it saw nobody.
+    weak_labels : dict of str to ndarray (W,) of int
+        Per weak sensor (``"pir:kitchen"``): location index in each window it was
+        active in, ``-1`` when silent.
+    house : House
+        The house the location indices refer to.
+    camera_remap : dict of str to str
+        Oracle sensor -> location it was found to actually cover, as applied by the
+        camera audit (empty if none was applied).
+    oracle_frames : dict of str to ndarray (W,) of int
+        Per hard oracle: number of detections (camera frames) in each window;
+        missing keys count one detection per labelled window.
+    weak_active_s : dict of str to ndarray (W,) of float
+        Per weak sensor: seconds of activity in each window (summed over its
+        intervals); missing keys count as equal.
+    """
+
+    name: str
+    ap_names: tuple[str, ...]
+    window_s: float
+    window_start_s: FloatArray
+    rss_dbm: FloatArray
+    labels: IntArray
+    oracle_labels: dict[str, IntArray]
+    weak_labels: dict[str, IntArray]
+    house: House
+    camera_remap: dict[str, str] = field(default_factory=dict)
+    oracle_frames: dict[str, IntArray] = field(default_factory=dict)
+    weak_active_s: dict[str, FloatArray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        rss = np.asarray(self.rss_dbm, dtype=np.float64)
+        if rss.ndim != 2:
+            raise GreenlocError(f"Recording.rss_dbm must be (W, M), got shape {rss.shape}")
+        w, m = rss.shape
+        if m != len(self.ap_names):
+            raise GreenlocError(
+                f"Recording.rss_dbm has {m} columns but {len(self.ap_names)} AP names")
+        if not (np.isfinite(self.window_s) and self.window_s > 0):
+            raise GreenlocError(f"Recording.window_s must be > 0, got {self.window_s}")
+        starts = np.asarray(self.window_start_s, dtype=np.float64)
+        if starts.shape != (w,):
+            raise GreenlocError(f"Recording.window_start_s must have shape ({w},)")
+        n = self.house.n_locations
+        set_ = object.__setattr__
+        set_(self, "rss_dbm", rss)
+        set_(self, "window_start_s", starts)
+        set_(self, "labels", _as_int_labels(self.labels, w, "labels", n))
+        set_(self, "oracle_labels", {k: _as_int_labels(v, w, f"oracle_labels[{k!r}]", n)
+                                     for k, v in self.oracle_labels.items()})
+        set_(self, "weak_labels", {k: _as_int_labels(v, w, f"weak_labels[{k!r}]", n)
+                                   for k, v in self.weak_labels.items()})
+        for what, d in (("oracle_frames", self.oracle_frames),
+                        ("weak_active_s", self.weak_active_s)):
+            for k, v in d.items():
+                if np.shape(v) != (w,):
+                    raise GreenlocError(f"Recording.{what}[{k!r}] must have shape ({w},)")
+        set_(self, "oracle_frames", {k: np.asarray(v, dtype=np.int64)
+                                     for k, v in self.oracle_frames.items()})
+        set_(self, "weak_active_s", {k: np.asarray(v, dtype=np.float64)
+                                     for k, v in self.weak_active_s.items()})
+
+    @property
+    def n_windows(self) -> int:
+        """Number of windows W."""
+        return int(self.rss_dbm.shape[0])
+
+    @property
+    def is_labelled(self) -> bool:
+        """Whether any window carries a ground-truth label."""
+        return bool((self.labels != NO_LABEL).any())
+
+    def __len__(self) -> int:
+        return self.n_windows
+
+    def slice(self, start: int, stop: int) -> Recording:
+        """The windows ``start:stop`` (Python slice semantics, step 1) as a Recording."""
+        sl = slice(*slice(start, stop).indices(self.n_windows))
+
+        def cut(d: Mapping[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+            return {k: v[sl].copy() for k, v in d.items()}
+
+        return replace(
+            self,
+            window_start_s=self.window_start_s[sl].copy(),
+            rss_dbm=self.rss_dbm[sl].copy(),
+            labels=self.labels[sl].copy(),
+            oracle_labels=cut(self.oracle_labels),
+            weak_labels=cut(self.weak_labels),
+            camera_remap=dict(self.camera_remap),
+            oracle_frames=cut(self.oracle_frames),
+            weak_active_s=cut(self.weak_active_s),
+        )
+
+    def oracle_states(self) -> IntArray:
+        """(W,) location per window from the hard oracles (cameras) combined.
+
+        A window gets the location of the camera that saw the person; if cameras
+        reporting different locations saw the person in the same window, the one
+        with more frames in the window wins, and an exact tie gives ``-1``.
+        """
+        return _combine(self.oracle_labels, self.oracle_frames, self.n_windows)
+
+    def weak_states(self) -> IntArray:
+        """(W,) location per window from the weak sensors (PIR) combined.
+
+        A window gets the location of the PIR that was active longest in it; an
+        exact tie between PIRs of different locations gives ``-1``.
+        """
+        return _combine(self.weak_labels, self.weak_active_s, self.n_windows)
+
+    def ap_coverage(self) -> FloatArray:
+        """(M,) share of windows in which each AP heard at least one packet."""
+        if self.n_windows == 0:
+            return np.zeros(len(self.ap_names))
+        return np.asarray(np.isfinite(self.rss_dbm).mean(axis=0), dtype=np.float64)
+
+    def to_play(self, *, weak_hit_prob: float | None = 0.8) -> Play:
+        """This recording as one :class:`~greenloc.observations.Play`.
+
+        ``true_states`` are the ground-truth labels, ``oracle_states`` the combined
+        cameras (:meth:`oracle_states`). With ``weak_hit_prob`` p, a window whose
+        combined PIR (:meth:`weak_states`) reports location j gets the weak
+        log-likelihood log p for j and log((1 - p) / (N - 1)) for every other
+        location (rows of zeros where the PIRs are silent); ``None`` gives no weak
+        evidence.
+        """
+        if self.n_windows < 1:
+            raise GreenlocError(f"recording {self.name!r} has no windows to make a play of")
+        weak: FloatArray | None = None
+        if weak_hit_prob is not None:
+            n = self.house.n_locations
+            if not 0.0 < weak_hit_prob < 1.0 or n < 2:
+                raise GreenlocError(f"weak_hit_prob must be in (0, 1), got {weak_hit_prob}")
+            ws = self.weak_states()
+            weak = np.zeros((self.n_windows, n))
+            rows = np.flatnonzero(ws != NO_LABEL)
+            weak[rows] = np.log((1.0 - weak_hit_prob) / (n - 1))
+            weak[rows, ws[rows]] = np.log(weak_hit_prob)
+        return Play(rss_dbm=self.rss_dbm.copy(), true_states=self.labels.copy(),
+                    oracle_states=self.oracle_states(), weak_loglik=weak, step_s=self.window_s)
