@@ -20,7 +20,8 @@ def _model() -> GaussianHMM:
 def test_hand_computed_blend() -> None:
     model = _model()
     x = np.array([[-62.0, -71.0], [-64.0, np.nan], [-80.0, -50.0]])
-    new = weighted_update(model, x, labels=np.array([0, 0, 1]))
+    new = weighted_update(model, x, labels=np.array([0, 0, 1]),
+                          config=ReestimationConfig(transition_pseudocounts=0.0))
     w = 0.7
     # state 0, AP 0: samples -62, -64 -> m = -63, s2 = 1
     mu = (1 - w) * -60 + w * -63
@@ -73,8 +74,27 @@ def test_zero_transitions_stay_zero() -> None:
     assert new.transmat_[0, 2] == 0.0 and new.transmat_[2, 0] == 0.0
     np.testing.assert_allclose(new.transmat_.sum(axis=1), 1.0)
     off = weighted_update(model, np.full((3, 1), -60.0), labels=np.array([0, 2, 2]),
-                          config=ReestimationConfig(keep_zero_transitions=False))
+                          config=ReestimationConfig(keep_zero_transitions=False,
+                                                    transition_pseudocounts=0.0))
     assert off.transmat_[0, 2] == pytest.approx(0.7)
+
+
+def test_transition_pseudocounts_weigh_the_evidence() -> None:
+    model = _model()
+    # row 0 sees 4 moves 0 -> 1 and one 0 -> 0: counts / n = [0.2, 0.8], n = 5
+    labels = np.array([0, 0, 1, 0, 1, 0, 1, 0, 1])
+    x = np.full((labels.size, 2), -60.0)
+    new = weighted_update(model, x, labels=labels,
+                          config=ReestimationConfig(transition_pseudocounts=10.0))
+    w0 = 0.7 * 5 / (5 + 10)
+    np.testing.assert_allclose(new.transmat_[0], (1 - w0) * np.array([0.9, 0.1])
+                               + w0 * np.array([0.2, 0.8]))
+    # row 1 sees 3 moves 1 -> 0
+    w1 = 0.7 * 3 / (3 + 10)
+    np.testing.assert_allclose(new.transmat_[1], (1 - w1) * np.array([0.2, 0.8])
+                               + w1 * np.array([1.0, 0.0]))
+    with pytest.raises(GreenlocError, match="transition_pseudocounts"):
+        ReestimationConfig(transition_pseudocounts=-1.0)
 
 
 def test_soft_equals_hard_for_one_hot() -> None:

@@ -7,8 +7,15 @@ to it by moment matching::
     var' = (1 - w)(var + mu^2) + w (s2 + m^2) - mu'^2
 
 with ``w`` the oracle weight and ``m``, ``s2`` the (responsibility-weighted) mean
-and variance of the samples, NaN readings left out. Transition rows with labelled
-consecutive steps are blended with the normalised pseudo-counts by the same weight.
+and variance of the samples, NaN readings left out.
+
+Transition rows with labelled consecutive steps are blended with the normalised
+counts of those moves, ``row' = (1 - w_i) row + w_i counts_i / n_i``, where
+``w_i = w n_i / (n_i + kappa)``: the play's ``n_i`` moves out of state ``i`` are
+weighed against ``kappa`` pseudo-counts standing for the old row. ``kappa = 0``
+gives the plain blend by ``w``; the default ``kappa = 10`` keeps a row from being
+overwritten by the handful of moves that one play holds for it (see
+``docs/reestimation.md``).
 """
 
 from __future__ import annotations
@@ -44,6 +51,10 @@ class ReestimationConfig:
     keep_zero_transitions : bool, default True
         Never give probability to a move the model holds impossible (a zero of
         ``transmat_`` stays zero; a count there, from a faulty label, is dropped).
+    transition_pseudocounts : float, default 10.0
+        ``kappa``: how many observed moves the old transition row is worth. A row
+        with ``n`` labelled moves in the play is blended with weight
+        ``weight * n / (n + kappa)``; 0 blends every row with ``weight``.
     """
 
     weight: float = 0.7
@@ -51,6 +62,7 @@ class ReestimationConfig:
     min_mass: float = 1.0
     update_transitions: bool = True
     keep_zero_transitions: bool = True
+    transition_pseudocounts: float = 10.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
@@ -59,6 +71,9 @@ class ReestimationConfig:
             raise GreenlocError(f"var_floor_db2 must be positive, got {self.var_floor_db2!r}")
         if not self.min_mass > 0.0:
             raise GreenlocError(f"min_mass must be positive, got {self.min_mass!r}")
+        if not self.transition_pseudocounts >= 0.0:
+            raise GreenlocError(
+                f"transition_pseudocounts must be >= 0, got {self.transition_pseudocounts!r}")
 
 
 def one_hot(labels: NDArray[np.int64], n_states: int) -> FloatArray:
@@ -180,6 +195,7 @@ def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
     row_sum = counts.sum(axis=1, keepdims=True)
     rows = row_sum[:, 0] > 0
     out = transmat.copy()
-    w = cfg.weight
-    out[rows] = (1 - w) * transmat[rows] + w * counts[rows] / row_sum[rows]
+    n = row_sum[rows]
+    w = cfg.weight * n / (n + cfg.transition_pseudocounts)
+    out[rows] = (1 - w) * transmat[rows] + w * counts[rows] / n
     return out / out.sum(axis=1, keepdims=True)

@@ -8,8 +8,11 @@ one oracle coverage. See ``docs/simulation.md``.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -263,18 +266,25 @@ class SimulatedDeployment:
         Draws ``rng.integers(N)`` then ``rng.random(n_steps - 1)`` (inverse CDF).
         """
         n = self.n_cells
-        trans = self.layout.transmat
-        cum = np.cumsum(trans, axis=1)
-        last_possible = np.array([int(np.flatnonzero(row > 0)[-1]) for row in trans])
+        cum, last_possible = self._inverse_cdf
         states = np.empty(n_steps, dtype=np.int64)
         states[0] = int(rng.integers(n))
         u = rng.random(n_steps - 1)
+        cum_rows = cum.tolist()
+        prev = int(states[0])
         for t in range(1, n_steps):
-            prev = states[t - 1]
-            row = cum[prev]
-            j = int(np.searchsorted(row, u[t - 1] * row[-1], side="right"))
-            states[t] = j if j < n else last_possible[prev]
+            row = cum_rows[prev]
+            j = bisect.bisect_right(row, u[t - 1] * row[-1])
+            prev = j if j < n else int(last_possible[prev])
+            states[t] = prev
         return states
+
+    @cached_property
+    def _inverse_cdf(self) -> tuple[FloatArray, IntArray]:
+        """Cumulative transition rows and each row's last possible move (computed once)."""
+        trans = self.layout.transmat
+        last_possible = np.array([int(np.flatnonzero(row > 0)[-1]) for row in trans])
+        return np.cumsum(trans, axis=1), last_possible
 
     def sample_play(self, n_steps: int, rng: np.random.Generator, coverage: float) -> Play:
         """One play of ``n_steps`` steps at this oracle coverage.
@@ -294,6 +304,10 @@ class SimulatedDeployment:
         oracle = np.where(mask[states], states, NO_LABEL).astype(np.int64)
         return Play(rss_dbm=rss, true_states=states, oracle_states=oracle, weak_loglik=None,
                     step_s=1.0)
+
+
+PLAY_CACHE_SIZE = 1024
+"""Plays (states and RSS) a source keeps for reuse."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -329,6 +343,8 @@ class SimulatedSource:
         object.__setattr__(self, "coverage", _check_coverage(self.coverage))
         object.__setattr__(self, "n_steps", _check_int("n_steps", self.n_steps, 1))
         object.__setattr__(self, "_seed_seq", as_seed_sequence(self.seed))
+        object.__setattr__(self, "_mask", self.deployment.oracle_mask(self.coverage))
+        object.__setattr__(self, "_paths", OrderedDict())
 
     @property
     def state_coords_m(self) -> FloatArray:
@@ -361,7 +377,9 @@ class SimulatedSource:
         Its plays have the same states and RSS as this source's; only
         ``oracle_states`` differ (common random numbers across coverages).
         """
-        return replace(self, coverage=coverage)
+        other = replace(self, coverage=coverage)
+        object.__setattr__(other, "_paths", self._paths)  # type: ignore[attr-defined]
+        return other
 
     def rng_for(self, index: int) -> np.random.Generator:
         """The generator that draws play ``index``."""
@@ -370,8 +388,22 @@ class SimulatedSource:
         return np.random.default_rng(child_seed(ss, i))
 
     def play(self, index: int) -> Play:
-        """Play number ``index`` (0-based), deterministic."""
-        return self.deployment.sample_play(self.n_steps, self.rng_for(index), self.coverage)
+        """Play number ``index`` (0-based), deterministic.
+
+        The states and RSS of the most recent plays are kept (shared with the
+        sources made by :meth:`with_coverage`), so runs over the same plays at
+        several coverages or with several controllers draw each play once.
+        """
+        paths: OrderedDict[int, Play] = self._paths  # type: ignore[attr-defined]
+        base = paths.get(index)
+        if base is None:
+            base = self.deployment.sample_play(self.n_steps, self.rng_for(index), 1.0)
+            paths[index] = base
+            if len(paths) > PLAY_CACHE_SIZE:
+                paths.popitem(last=False)
+        mask: NDArray[np.bool_] = self._mask  # type: ignore[attr-defined]
+        oracle = np.where(mask[base.true_states], base.true_states, NO_LABEL).astype(np.int64)
+        return replace(base, oracle_states=oracle)
 
 
 def make_source(*, n_cells: int = 20, n_aps: int = 6, coverage: float = 0.5,

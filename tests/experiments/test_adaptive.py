@@ -1,0 +1,95 @@
+"""Tests of single adaptive runs (issue: controller, re-estimation, common random numbers)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from greenloc import GreenlocError, run_adaptive
+from greenloc.agents import Greedy, SarsaAgent
+from greenloc.envs import SensingEnv
+from greenloc.experiments import run_episode
+from greenloc.sim import make_source
+
+
+def test_reestimation_alone_approaches_underlying() -> None:
+    """100 % coverage, forced S1: after 100 plays Reinforced is within 10 % of Underlying."""
+    last = []
+    for layout in range(20):
+        records = run_adaptive(policy="always-on", n_cells=20, n_aps=6, coverage=1.0,
+                               n_plays=100, seed=(1, layout))
+        assert (records["mode"] == "S1").all()
+        last.append(records.iloc[-10:][["err_underlying_m", "err_control_m",
+                                        "err_reinforced_rss_m"]].mean())
+    mean = pd.DataFrame(last).mean()
+    assert mean["err_control_m"] > 5 * mean["err_underlying_m"]  # Control starts far off
+    assert mean["err_reinforced_rss_m"] <= 1.10 * mean["err_underlying_m"]
+
+
+def test_same_seed_same_records() -> None:
+    kw = dict(policy="epsilon-greedy", n_cells=10, n_aps=5, coverage=0.5, n_plays=30, seed=4)
+    pd.testing.assert_frame_equal(run_adaptive(**kw), run_adaptive(**kw))
+    other = run_adaptive(**{**kw, "seed": 5})
+    assert not np.allclose(other["err_control_m"], run_adaptive(**kw)["err_control_m"])
+
+
+def test_policies_share_layout_and_plays() -> None:
+    runs = {p: run_adaptive(policy=p, n_cells=20, n_aps=6, coverage=0.5, n_plays=40, seed=11)
+            for p in ("greedy", "epsilon-greedy", "softmax", "always-off")}
+    base = runs["greedy"]
+    for policy, records in runs.items():
+        np.testing.assert_array_equal(records["err_underlying_m"], base["err_underlying_m"])
+        np.testing.assert_array_equal(records["err_control_m"], base["err_control_m"])
+        assert (records["policy"] == policy).all()
+    # oracles always off: the system starts in S1 (play 0), then stays in S2 on RSS alone
+    off = runs["always-off"]
+    assert off["mode"].tolist() == ["S1"] + ["S2"] * 39
+    np.testing.assert_array_equal(off["err_reinforced_m"].iloc[1:],
+                                  off["err_reinforced_rss_m"].iloc[1:])
+    assert (off["oracle_seconds"].iloc[1:] == 0).all()
+
+
+def test_baseline_cache_changes_nothing() -> None:
+    source = make_source(n_cells=10, n_aps=5, coverage=0.7, n_steps=50, seed=2)
+    cache: dict[int, tuple[float, float]] = {}
+    first = run_adaptive(source, policy="softmax", n_plays=20, seed=2, baseline_cache=cache)
+    assert len(cache) == 20
+    again = run_adaptive(source, policy="softmax", n_plays=20, seed=2, baseline_cache=cache)
+    fresh = run_adaptive(source, policy="softmax", n_plays=20, seed=2)
+    pd.testing.assert_frame_equal(first, again)
+    pd.testing.assert_frame_equal(first, fresh)
+
+
+def test_run_episode_drives_sarsa_like_algorithm1() -> None:
+    """The loop updates Q(s_t, a_t) with r(s_t, a_t) + B_t and Q(s_{t+1}, a_{t+1})."""
+    env = SensingEnv(make_source(n_cells=10, n_aps=5, coverage=1.0, n_steps=30, seed=3),
+                     n_plays=15)
+    agent = SarsaAgent(env.observation_space, env.action_space, policy=Greedy(), seed=0)
+    records = run_episode(env, agent)
+    assert len(records) == 15
+    # replay the records through a fresh agent by hand
+    q = np.zeros((2, 2))
+    q[0, 0] = 1e-6
+    states = [0 if r["mode"] == "S1" else 1 for r in records]
+    actions = [r["action"] for r in records]
+    for t in range(len(records) - 1):
+        s, a, r = states[t], actions[t], records[t]["reward"]
+        s2, a2 = states[t + 1], actions[t + 1]
+        assert s2 == a  # s_{t+1} = a_t
+        q[s, a] += 0.4 * (r + 0.9 * q[s2, a2] - q[s, a])
+    s, a, r = states[-1], actions[-1], records[-1]["reward"]
+    # the last step is a truncation: SARSA still bootstraps on the action it picked next
+    assert agent.q_[s].shape == (2,)
+    np.testing.assert_allclose(np.delete(agent.q_.ravel(), s * 2 + a),
+                               np.delete(q.ravel(), s * 2 + a), atol=1e-12)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(GreenlocError, match="unknown policy"):
+        run_adaptive(policy="random", n_cells=10, n_aps=5, n_plays=2)
+    source = make_source(n_cells=10, n_aps=5, seed=0)
+    with pytest.raises(GreenlocError, match="only apply without a source"):
+        run_adaptive(source, n_cells=10)
+    with pytest.raises(GreenlocError, match="seed"):
+        run_adaptive(n_cells=10, n_aps=5, n_plays=2, seed=-1)
