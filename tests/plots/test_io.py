@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-import greenloc.plots
 from greenloc.errors import GreenlocError
 from greenloc.plots._io import (
     TEMP_SUFFIX,
@@ -104,20 +102,3 @@ def test_markdown_helpers() -> None:
     assert md.splitlines() == ["| a | b\\|c |", "| :--- | ---: |", "| 1 | x\\|y |"]
 
 
-def test_plots_imports_no_other_greenloc_package() -> None:
-    folder = Path(greenloc.plots.__file__).parent
-    allowed = {"greenloc.errors", "greenloc.plots"}
-    for source in folder.glob("*.py"):
-        tree = ast.parse(source.read_text(encoding="utf-8"))
-        for node in ast.walk(tree):
-            names = []
-            if isinstance(node, ast.ImportFrom) and node.module:
-                names = [node.module]
-            elif isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            for name in names:
-                if name.split(".")[0] == "greenloc":
-                    assert any(name == a or name.startswith(a + ".") for a in allowed), (
-                        source.name, name)
-                assert name.split(".")[0] != "matplotlib" or name != "matplotlib.pyplot", (
-                    source.name, name)

@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from greenloc.atomic import write_atomic, write_text_atomic
+from greenloc.atomic import write_text, write_with
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import read_toml, to_toml
 
@@ -48,7 +48,7 @@ class ResultStore:
                     f"{self.root} holds results of another configuration (differs in: "
                     f"{', '.join(diff)}); use another --out folder or delete that one")
         else:
-            write_text_atomic(path, to_toml(config))
+            write_text(path, to_toml(config))
 
     def part_path(self, key: str) -> Path:
         """Where the records of task ``key`` live."""
@@ -60,7 +60,8 @@ class ResultStore:
 
     def save_part(self, key: str, frame: pd.DataFrame) -> None:
         """Store the records of a finished task atomically."""
-        write_atomic(self.part_path(key), lambda tmp: frame.to_parquet(tmp, index=False))
+        write_with(self.part_path(key), lambda fh: frame.to_parquet(fh, index=False),
+                   binary=True)
 
     def gather(self, keys: Iterable[str], sort_by: list[str]) -> pd.DataFrame:
         """All tasks' records in one frame, in a canonical order."""
@@ -72,7 +73,8 @@ class ResultStore:
 
     def write_records(self, records: pd.DataFrame, name: str = "records.parquet") -> Path:
         """Write the gathered records atomically."""
-        return write_atomic(self.root / name, lambda tmp: records.to_parquet(tmp, index=False))
+        return write_with(self.root / name, lambda fh: records.to_parquet(fh, index=False),
+                          binary=True)
 
 
 def _canonical(config: dict[str, Any]) -> str:

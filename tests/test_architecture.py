@@ -1,0 +1,58 @@
+"""The one-way data flow: each package imports only what stands below it."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import greenloc
+
+ROOT = Path(greenloc.__file__).parent
+BASE = {"errors", "seeding", "atomic", "observations"}
+ALLOWED: dict[str, set[str]] = {
+    "errors": set(),
+    "seeding": {"errors"},
+    "atomic": {"errors"},
+    "observations": {"errors", "hmm"},  # hmm only for type hints
+    "hmm": {"errors"},
+    "reestimate": BASE | {"hmm"},
+    "agents": {"errors"},
+    "sim": BASE | {"hmm"},
+    "datasets": BASE | {"hmm"},
+    "envs": BASE | {"hmm", "reestimate", "sim"},
+    "experiments": BASE | {"hmm", "reestimate", "agents", "sim", "datasets", "envs"},
+    "plots": {"errors", "atomic"},
+}
+
+
+def _greenloc_imports(source: Path) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(source.read_text(encoding="utf-8"))):
+        names: list[str] = []
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        found |= {n.split(".")[1] for n in names if n.startswith("greenloc.")}
+    return found
+
+
+def test_layers_import_only_downwards() -> None:
+    for unit, allowed in ALLOWED.items():
+        path = ROOT / unit
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [ROOT / f"{unit}.py"]
+        assert files, unit
+        for source in files:
+            bad = _greenloc_imports(source) - allowed - {unit}
+            assert not bad, f"{source.relative_to(ROOT)} imports greenloc.{sorted(bad)}"
+
+
+def test_nothing_imports_the_cli() -> None:
+    for source in ROOT.rglob("*.py"):
+        if source.name != "cli.py":
+            assert "cli" not in _greenloc_imports(source), source
+
+
+def test_plots_never_use_pyplot() -> None:
+    for source in (ROOT / "plots").rglob("*.py"):
+        assert "matplotlib.pyplot" not in source.read_text(encoding="utf-8"), source
