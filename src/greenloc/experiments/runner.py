@@ -11,7 +11,7 @@ import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from multiprocessing import get_context
-from typing import Protocol
+from typing import Any, Protocol
 
 import pandas as pd
 from tqdm.auto import tqdm
@@ -56,28 +56,30 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, *, workers: int | None 
     keys = [t.key for t in tasks]
     if len(set(keys)) != len(keys):
         raise GreenlocError("task keys must be unique")
+    n = workers if workers is not None else default_workers()
+    if n < 1:
+        raise GreenlocError(f"workers must be >= 1, got {n}")
     todo = [t for t in tasks if not store.is_done(t.key)]
+    client = _connect(dask_scheduler) if dask_scheduler is not None and todo else None
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=description,
                unit="task", disable=not progress, dynamic_ncols=True)
     try:
-        for key, frame in _execute(todo, workers, dask_scheduler):
+        for key, frame in _execute(todo, n, client):
             store.save_part(key, frame)
             bar.update(1)
     finally:
         bar.close()
+        if client is not None:
+            client.close()
     return keys
 
 
-def _execute(tasks: Sequence[Task], workers: int | None,
-             dask_scheduler: str | None) -> Iterator[tuple[str, pd.DataFrame]]:
+def _execute(tasks: Sequence[Task], n: int, client: Any) -> Iterator[tuple[str, pd.DataFrame]]:
     if not tasks:
         return
-    if dask_scheduler is not None:
-        yield from _execute_dask(tasks, dask_scheduler)
+    if client is not None:
+        yield from _execute_dask(tasks, client)
         return
-    n = workers if workers is not None else default_workers()
-    if n < 1:
-        raise GreenlocError(f"workers must be >= 1, got {n}")
     if n == 1 or len(tasks) == 1:
         for task in tasks:
             yield task.key, task()
@@ -108,22 +110,22 @@ def _execute_pool(tasks: Sequence[Task], n: int) -> Iterator[tuple[str, pd.DataF
             raise
 
 
-def _execute_dask(tasks: Sequence[Task], address: str) -> Iterator[tuple[str, pd.DataFrame]]:
+def _connect(address: str) -> Any:
+    """A Dask client of the cluster at ``address``, or a clear error."""
+    from distributed import Client
+
     try:
-        from distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise GreenlocError("--dask-scheduler needs the 'distributed' package") from exc
-    try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        return Client(address, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise GreenlocError(
             f"cannot reach the Dask scheduler at {address!r} ({exc}); check the address "
             "(for example tcp://host:8786) and that the scheduler is running") from None
-    try:
-        futures = {client.submit(_call, t, key=f"greenloc-{t.key}", pure=False): t.key
-                   for t in tasks}
-        for fut in as_completed(list(futures)):
-            yield futures[fut], fut.result()
-    finally:
-        client.close()
 
+
+def _execute_dask(tasks: Sequence[Task], client: Any) -> Iterator[tuple[str, pd.DataFrame]]:
+    from distributed import as_completed
+
+    futures = {client.submit(_call, t, key=f"greenloc-{t.key}", pure=False): t.key
+               for t in tasks}
+    for fut in as_completed(list(futures), loop=client.loop):
+        yield futures[fut], fut.result()

@@ -1,0 +1,5 @@
+"""``python -m greenloc``: the command line."""
+
+from greenloc.cli import main
+
+main()
