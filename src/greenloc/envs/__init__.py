@@ -11,6 +11,7 @@ from greenloc.envs.sensing import (
     SensingEnv,
     base_reward,
     boost,
+    distance_matrix_m,
     mean_distance_m,
 )
 
@@ -24,4 +25,4 @@ def register_envs() -> None:
 
 
 __all__ = ["A1", "A2", "ENV_ID", "MODE_NAMES", "S1", "S2", "SensingEnv", "base_reward", "boost",
-           "mean_distance_m", "register_envs"]
+           "distance_matrix_m", "mean_distance_m", "register_envs"]

@@ -53,14 +53,24 @@ def boost(error_t: float, error_prev: float) -> float:
     return 1.0 if error_t < error_prev else -1.0
 
 
-def mean_distance_m(coords_m: NDArray[np.float64], predicted: NDArray[np.int64],
+def distance_matrix_m(coords_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Euclidean distances (N, N) between the states' centres."""
+    diff = coords_m[:, None, :] - coords_m[None, :, :]
+    return np.asarray(np.sqrt((diff * diff).sum(axis=-1)), dtype=np.float64)
+
+
+def mean_distance_m(distances_m: NDArray[np.float64], predicted: NDArray[np.int64],
                     reference: NDArray[np.int64]) -> float:
-    """Mean Euclidean distance between predicted and reference states (NaN if none)."""
+    """Mean distance between predicted and reference states over the referenced steps.
+
+    ``distances_m`` is the (N, N) matrix of :func:`distance_matrix_m`; steps whose
+    reference is ``NO_LABEL`` are skipped; NaN when none is left.
+    """
     ok = reference != NO_LABEL
-    if not ok.any():
+    n = int(np.count_nonzero(ok))
+    if n == 0:
         return math.nan
-    diff = coords_m[predicted[ok]] - coords_m[reference[ok]]
-    return float(np.sqrt((diff * diff).sum(axis=1)).mean())
+    return float(distances_m[predicted[ok], reference[ok]].sum() / n)
 
 
 class SensingEnv(gym.Env[np.int64, np.int64]):
@@ -130,7 +140,7 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
             {} if baseline_cache is None else baseline_cache)
         self.observation_space = spaces.Discrete(2)
         self.action_space = spaces.Discrete(2)
-        self._coords_m = np.asarray(source.state_coords_m, dtype=np.float64)
+        self._distances_m = distance_matrix_m(np.asarray(source.state_coords_m, dtype=np.float64))
         self.reinforced: GaussianHMM = source.control.copy()
         self._state = S1
         self._play = 0
@@ -182,10 +192,9 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         cached = self.baseline_cache.get(self._play)
         if cached is None:
             underlying = self.source.underlying
-            err_u = (math.nan if underlying is None else
-                     mean_distance_m(self._coords_m, self._decode(underlying, play.rss_dbm, None),
-                                     play.true_states))
-            err_c = mean_distance_m(self._coords_m,
+            err_u = (math.nan if underlying is None else mean_distance_m(
+                self._distances_m, self._decode(underlying, play.rss_dbm, None), play.true_states))
+            err_c = mean_distance_m(self._distances_m,
                                     self._decode(self.source.control, play.rss_dbm, None),
                                     play.true_states)
             cached = (err_u, err_c)
@@ -202,7 +211,7 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
             both = self._decode(self.reinforced, np.stack([play.rss_dbm, play.rss_dbm]),
                                 np.stack([np.zeros_like(evidence), evidence]))
             pred_rss, pred_out = both[0], both[1]
-            error_t = (mean_distance_m(self._coords_m, pred_rss, play.oracle_states)
+            error_t = (mean_distance_m(self._distances_m, pred_rss, play.oracle_states)
                        if labelled.any() else self._error_prev)
             self.reinforced = self._reestimate(play, evidence)
         else:
@@ -223,8 +232,8 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
             "n_oracle_labels": int(labelled.sum()) if oracles_on else 0,
             "err_underlying_m": err_u,
             "err_control_m": err_c,
-            "err_reinforced_m": mean_distance_m(self._coords_m, pred_out, play.true_states),
-            "err_reinforced_rss_m": mean_distance_m(self._coords_m, pred_rss, play.true_states),
+            "err_reinforced_m": mean_distance_m(self._distances_m, pred_out, play.true_states),
+            "err_reinforced_rss_m": mean_distance_m(self._distances_m, pred_rss, play.true_states),
         }
 
     def _reestimate(self, play: Play, evidence: NDArray[np.float64]) -> GaussianHMM:
