@@ -55,6 +55,11 @@ class ReestimationConfig:
         ``kappa``: how many observed moves the old transition row is worth. A row
         with ``n`` labelled moves in the play is blended with weight
         ``weight * n / (n + kappa)``; 0 blends every row with ``weight``.
+    emission_pseudocounts : float, default 0.0
+        The same for the emissions: how many readings the old Gaussian of a (state,
+        AP) pair is worth. A pair whose samples carry responsibility ``n`` is
+        blended with weight ``weight * n / (n + kappa_e)``; 0 (the default) blends
+        every updated pair with ``weight``, as SPEC section 2 states.
     """
 
     weight: float = 0.7
@@ -63,6 +68,7 @@ class ReestimationConfig:
     update_transitions: bool = True
     keep_zero_transitions: bool = True
     transition_pseudocounts: float = 10.0
+    emission_pseudocounts: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.weight <= 1.0:
@@ -74,6 +80,9 @@ class ReestimationConfig:
         if not self.transition_pseudocounts >= 0.0:
             raise GreenlocError(
                 f"transition_pseudocounts must be >= 0, got {self.transition_pseudocounts!r}")
+        if not self.emission_pseudocounts >= 0.0:
+            raise GreenlocError(
+                f"emission_pseudocounts must be >= 0, got {self.emission_pseudocounts!r}")
 
 
 def one_hot(labels: NDArray[np.int64], n_states: int) -> FloatArray:
@@ -154,7 +163,8 @@ def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray, resp: F
         m = total / mass
         s2 = np.maximum(total_sq / mass - m * m, 0.0)
     update = mass >= cfg.min_mass
-    w = cfg.weight
+    kappa = cfg.emission_pseudocounts
+    w = cfg.weight * mass / (mass + kappa) if kappa > 0 else np.full_like(mass, cfg.weight)
     mu, var = means.copy(), stds**2
     known = ~np.isnan(means)
     blend = update & known
@@ -162,14 +172,24 @@ def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray, resp: F
     # the moment-matching formula of the docstring, in its cancellation-free form
     new_var = np.where(blend, (1 - w) * var + w * s2 + w * (1 - w) * (mu - m) ** 2, var)
     # an AP modelled nowhere so far: states with samples take them, the others the
-    # play's house-wide Gaussian of that AP, so that no state is favoured
+    # play's house-wide Gaussian of that AP, so that no state is favoured; with
+    # emission pseudo-counts the house-wide Gaussian stands for the old one of every
+    # state, and the states' samples are blended into it with their evidence weight
     learn = update & ~known
     for k in np.flatnonzero(learn.any(axis=0)):
         col = x[heard[:, k], k]
         pooled_mu = float(col.mean())
         pooled_var = max(float(col.var()), cfg.var_floor_db2)
-        new_mu[:, k] = np.where(learn[:, k], m[:, k], pooled_mu)
-        new_var[:, k] = np.where(learn[:, k], s2[:, k], pooled_var)
+        if kappa > 0:
+            wk = w[:, k]
+            mk = np.where(learn[:, k], m[:, k], pooled_mu)
+            sk = np.where(learn[:, k], s2[:, k], pooled_var)
+            learned_mu = (1 - wk) * pooled_mu + wk * mk
+            learned_var = (1 - wk) * pooled_var + wk * sk + wk * (1 - wk) * (pooled_mu - mk) ** 2
+        else:
+            learned_mu, learned_var = m[:, k], s2[:, k]
+        new_mu[:, k] = np.where(learn[:, k], learned_mu, pooled_mu)
+        new_var[:, k] = np.where(learn[:, k], learned_var, pooled_var)
     new_var = np.maximum(new_var, cfg.var_floor_db2)
     stds_out = np.where(np.isnan(new_mu), stds, np.sqrt(new_var))
     return new_mu, stds_out
