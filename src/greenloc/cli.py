@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -11,6 +12,8 @@ import click
 
 from greenloc import __version__
 from greenloc.errors import GreenlocError
+
+ENV_VAR = "GREENLOC_SPHERE"  # greenloc.datasets.sphere.ENV_VAR, without importing pandas here
 
 
 class _Group(click.Group):
@@ -73,12 +76,13 @@ _SIM_KEYS = ("aps", "cells", "coverage", "policies", "layouts", "plays", "steps"
              "calibration_draws")
 
 
-def _simulation_config(config_file: Path | None, options: dict[str, Any]) -> Any:
+def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | None,
+                       options: dict[str, Any]) -> Any:
     """Defaults, then the config file (top level or its [simulation] table), then options."""
-    from greenloc.experiments.config import SimulationConfig, build_config, read_section
+    from greenloc.experiments.config import SimulationConfig, build_config
 
-    return build_config(SimulationConfig, read_section(config_file, "simulation"),
-                        {k: options.get(k) for k in _SIM_KEYS}, config_file)
+    return build_config(SimulationConfig, file_values, {k: options.get(k) for k in _SIM_KEYS},
+                        config_file)
 
 
 def _run_simulation(out: Path, config: Any, workers: int | None, dask_scheduler: str | None,
@@ -105,7 +109,7 @@ def _run_simulation(out: Path, config: Any, workers: int | None, dask_scheduler:
 def simulate(out: Path, config_file: Path | None, workers: int | None,
              dask_scheduler: str | None, no_progress: bool, **options: Any) -> None:
     """Run the simulation study (paper section 4): records, summary, figures, report."""
-    config = _simulation_config(config_file, options)
+    config = _simulation_config(_table(config_file, "simulation"), config_file, options)
     _run_simulation(out, config, workers, dask_scheduler, not no_progress)
 
 
@@ -113,10 +117,219 @@ def simulate(out: Path, config_file: Path | None, workers: int | None,
 @click.option("--out", type=click.Path(path_type=Path), default=Path("greenloc-results"),
               show_default=True, help="Output folder.")
 @click.option("--config", "config_file", type=click.Path(path_type=Path), default=None,
-              help="TOML file with a [simulation] table (and later [validation]).")
+              help="TOML file with a [simulation] and/or a [validation] table.")
+@click.option("--sphere", type=click.Path(path_type=Path), default=None,
+              help=f"SPHERE data folder (default: ${ENV_VAR}; without either the SPHERE "
+                   "study is skipped).")
 @_execution_options
-def reproduce(out: Path, config_file: Path | None, workers: int | None,
+def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers: int | None,
               dask_scheduler: str | None, no_progress: bool) -> None:
-    """Reproduce the paper's studies on their defaults into one folder."""
-    config = _simulation_config(config_file, {})
+    """Reproduce the paper's studies on their defaults into one folder.
+
+    The simulation study goes to OUT/simulation; with SPHERE data (--sphere or
+    $GREENLOC_SPHERE) the validation's scenarios A and B go to OUT/sphere.
+    """
+    config = _simulation_config(_table(config_file, "simulation"), config_file, {})
+    root = _sphere_or_none(sphere)
+    base = _validation_config(_table(config_file, "validation"), config_file, {})
     _run_simulation(out / "simulation", config, workers, dask_scheduler, not no_progress)
+    if root is None:
+        click.echo(f"sphere: skipped, no SPHERE data found (pass --sphere PATH or set "
+                   f"{ENV_VAR}=PATH to include the validation on real data)")
+        return
+    from greenloc.experiments.validation import scenario_config
+
+    configs = [scenario_config(name, base) for name in ("A", "B")]
+    _run_validation_study(root, out / "sphere", configs, workers, dask_scheduler,
+                          not no_progress)
+
+
+# ----------------------------------------------------------------------------- SPHERE
+
+
+def _sphere_or_none(path: Path | None) -> Path | None:
+    from greenloc.datasets import sphere_root
+
+    if path is None and not os.environ.get(ENV_VAR):
+        return None
+    return sphere_root(path)
+
+
+_VAL_KEYS = ("scenario", "runs", "train_count", "train_sequences", "test_sequences",
+             "play_seconds", "window_seconds", "policies", "seed", "agent", "alpha", "gamma",
+             "epsilon", "tau", "oracle_weight", "label_mode", "min_mass",
+             "emission_pseudocounts", "pir_model", "pir_hit_prob", "trust_cameras")
+
+
+def _validation_config(file_values: dict[str, Any] | None, config_file: Path | None,
+                       options: dict[str, Any]) -> Any:
+    """Defaults, then the scenario's sequences, then the config file, then options."""
+    from dataclasses import replace
+
+    from greenloc.experiments.config import ValidationConfig, build_config
+    from greenloc.experiments.validation import SCENARIOS
+
+    overrides = {k: options.get(k) for k in _VAL_KEYS}
+    if overrides.get("trust_cameras") is False:
+        overrides["trust_cameras"] = None  # flag not given: keep the file's value
+    config = build_config(ValidationConfig, file_values, overrides, config_file)
+    given = set((file_values or {}).keys()) | {k for k, v in overrides.items() if v is not None}
+    preset = SCENARIOS.get(config.scenario, {})
+    if preset and not given & {"train_sequences", "test_sequences"}:
+        config = replace(config, **preset)
+    return config
+
+
+def _table(config_file: Path | None, section: str) -> dict[str, Any] | None:
+    """The [section] table of a config file; its top level if it has no tables at all."""
+    from greenloc.experiments.config import read_toml
+
+    if config_file is None:
+        return None
+    raw = read_toml(config_file)
+    if isinstance(raw.get(section), dict):
+        return dict(raw[section])
+    if any(isinstance(raw.get(k), dict) for k in ("simulation", "validation")):
+        return None
+    return raw
+
+
+def _run_validation_study(root: Path, out: Path, configs: list[Any], workers: int | None,
+                          dask_scheduler: str | None, progress: bool) -> Path:
+    """Run each config's scenario (one subfolder each when there are several), then
+    write one report over all of them into ``out``."""
+    import pandas as pd
+
+    from greenloc.experiments.validation import (
+        load_validation_data,
+        run_validation,
+        validation_notes,
+    )
+    from greenloc.plots import write_validation_report
+
+    start = time.perf_counter()
+    first = configs[0]
+    for c in configs[1:]:
+        if (c.window_seconds, c.trust_cameras) != (first.window_seconds, first.trust_cameras):
+            raise GreenlocError("the scenarios of one study must share window_seconds and "
+                                "trust_cameras")
+    data = load_validation_data(root, window_seconds=first.window_seconds,
+                                trust_cameras=first.trust_cameras)
+    for name, remap in sorted(data.remaps.items()):
+        if remap:
+            from greenloc.datasets import describe_remap
+
+            click.echo(f"camera audit: {name}: camera files do not see their own rooms; "
+                       f"applying {describe_remap(remap)} (--trust-cameras keeps them)")
+    frames = []
+    for c in configs:
+        where = out if len(configs) == 1 else out / f"scenario-{c.scenario}"
+        frames.append(run_validation(c, data, where, workers=workers,
+                                     dask_scheduler=dask_scheduler, progress=progress,
+                                     ))
+    records = pd.concat(frames, ignore_index=True)
+    if len(configs) > 1:
+        from greenloc.atomic import write_with
+
+        out.mkdir(parents=True, exist_ok=True)
+        write_with(out / "records.parquet",
+                   lambda fh: records.to_parquet(fh, index=False), binary=True)
+    saved = {c.scenario: c.to_dict() for c in configs}
+    report = write_validation_report(records, out, config=saved,
+                                     notes=validation_notes(records, data, configs))
+    click.echo(f"validation: {len(records)} plays in {time.perf_counter() - start:.1f} s -> "
+               f"{out / 'records.parquet'}, {report}")
+    return report
+
+
+def _validation_options(fn: Any) -> Any:
+    opts: list[tuple[str, Any, str]] = [
+        ("--scenario", str, "Scenario name; A (3 random training sequences) and B (train "
+                            "00001-00003, test 00006-00008) set their sequences (default A)."),
+        ("--runs", int, "Independent runs (default 100)."),
+        ("--train-count", int, "Training sequences drawn at random per run (default 3)."),
+        ("--train-sequences", str, "Training sequences, comma-separated (fixed in every run)."),
+        ("--test-sequences", str, "Test sequences, comma-separated (default: all the others)."),
+        ("--play-seconds", float, "Play length in seconds (default 60)."),
+        ("--window-seconds", float, "Window length in seconds (default 1)."),
+        ("--policies", str, "greedy, epsilon-greedy, softmax, always-on, always-off."),
+        ("--seed", int, "Study seed (default 0)."),
+        ("--agent", str, "sarsa (default), q-learning or expected-sarsa."),
+        ("--alpha", float, "Learning rate (default 0.4)."),
+        ("--gamma", float, "Discount factor (default 0.9)."),
+        ("--epsilon", float, "Epsilon of epsilon-greedy (default 0.1)."),
+        ("--tau", float, "Softmax temperature (default 1.0)."),
+        ("--oracle-weight", float, "Re-estimation weight of the oracle samples (default 0.7)."),
+        ("--label-mode", str, "soft (fused posterior with PIR, default) or hard (cameras)."),
+        ("--min-mass", float, "Responsibility a (room, AP) pair needs to be updated."),
+        ("--emission-pseudocounts", float, "Readings the old Gaussian is worth in an update."),
+        ("--pir-model", str, "train (PIR confusion from the training labels, default), "
+                             "symmetric or none."),
+        ("--pir-hit-prob", float, "Hit probability of the symmetric PIR model (default 0.8)."),
+    ]
+    for name, kind, text in reversed(opts):
+        fn = click.option(name, type=kind, default=None, help=text)(fn)
+    fn = click.option("--trust-cameras", is_flag=True, default=False,
+                      help="Use the camera files as they are (no audit remap).")(fn)
+    return fn
+
+
+@main.command()
+@click.option("--sphere", type=click.Path(path_type=Path), default=None,
+              help=f"SPHERE data folder (default: ${ENV_VAR}).")
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="Output folder (created; rerun to resume).")
+@click.option("--config", "config_file", type=click.Path(path_type=Path), default=None,
+              help="TOML file with the same keys as the options (a [validation] table or "
+                   "the top level).")
+@_validation_options
+@_execution_options
+def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: int | None,
+             dask_scheduler: str | None, no_progress: bool, **options: Any) -> None:
+    """Validate on the SPHERE data (paper section 5): records, Tables 1-2, figures, report."""
+    from greenloc.datasets import sphere_root
+
+    if options.get("train_count") is not None and options.get("train_sequences"):
+        raise GreenlocError("pass either --train-count or --train-sequences, not both")
+    config = _validation_config(_table(config_file, "validation"), config_file, options)
+    root = sphere_root(sphere)
+    _run_validation_study(root, out, [config], workers, dask_scheduler, not no_progress)
+
+
+@main.command("sphere-audit")
+@click.argument("path", type=click.Path(path_type=Path), required=False)
+@click.option("--window-seconds", type=float, default=1.0, show_default=True,
+              help="Window length in seconds.")
+@click.option("--min-windows", type=int, default=None,
+              help="Labelled detection windows a camera needs before a remap (default 30).")
+@click.option("--min-share", type=float, default=None,
+              help="Share of them the majority room needs (default 0.5).")
+def sphere_audit(path: Path | None, window_seconds: float, min_windows: int | None,
+                 min_share: float | None) -> None:
+    """Audit each camera of every labelled SPHERE sequence against the room labels.
+
+    PATH is the data folder (default: $GREENLOC_SPHERE). Prints, per sequence and
+    camera, the agreement with the labels and the remap that it implies.
+    """
+    from greenloc.datasets import (
+        DEFAULT_MIN_SHARE,
+        DEFAULT_MIN_WINDOWS,
+        audit_cameras,
+        format_audit,
+        load_sphere,
+        sphere_root,
+    )
+
+    root = sphere_root(path)
+    recs = load_sphere(root, window_s=window_seconds, audit_cameras=False)
+    labelled = [r for r in recs if r.is_labelled]
+    if not labelled:
+        raise GreenlocError(f"{root}: no labelled sequence to audit")
+    mw = DEFAULT_MIN_WINDOWS if min_windows is None else min_windows
+    ms = DEFAULT_MIN_SHARE if min_share is None else min_share
+    audits = [audit_cameras(r, min_windows=mw, min_share=ms) for r in labelled]
+    click.echo(format_audit(audits), nl=False)
+    remaps = [a for a in audits if a.status == "remap"]
+    click.echo(f"{len(remaps)} of {len(audits)} labelled sequences need a camera remap"
+               + (": " + ", ".join(a.sequence for a in remaps) if remaps else "")
+               + "; the loader applies them unless --trust-cameras.")

@@ -172,3 +172,110 @@ def build_config(cls: type, file_values: dict[str, Any] | None, overrides: dict[
 def to_toml(values: dict[str, Any]) -> str:
     """TOML text of a config dict."""
     return tomli_w.dumps(values)
+
+
+PIR_MODELS = ("train", "symmetric", "none")
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    """The SPHERE validation (paper section 5): the protocol and the method.
+
+    Every field is a key of the ``[validation]`` table of the TOML config file and a
+    command-line option of ``greenloc validate`` (``train_sequences`` is
+    ``--train-sequences 00001,00002,00003`` and so on). See ``docs/validation.md``.
+    """
+
+    scenario: str = "A"
+    runs: int = 100
+    train_count: int = 3
+    train_sequences: tuple[str, ...] = ()
+    test_sequences: tuple[str, ...] = ()
+    play_seconds: float = 60.0
+    window_seconds: float = 1.0
+    policies: tuple[str, ...] = ("greedy", "epsilon-greedy", "softmax")
+    seed: int = 0
+    agent: str = "sarsa"
+    alpha: float = 0.4
+    gamma: float = 0.9
+    epsilon: float = 0.1
+    tau: float = 1.0
+    oracle_weight: float = 0.7
+    label_mode: str = "soft"
+    min_mass: float = 1.0
+    emission_pseudocounts: float = 300.0
+    pir_model: str = "train"
+    pir_hit_prob: float = 0.8
+    trust_cameras: bool = False
+    annotator: int = 0
+    min_std_db: float = 1.0
+    smoothing: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.scenario or not all(ch.isalnum() or ch in "-_" for ch in self.scenario):
+            raise GreenlocError(
+                f"scenario must be a non-empty name of letters, digits, '-' or '_', "
+                f"got {self.scenario!r}")
+        for name in ("runs", "train_count"):
+            if getattr(self, name) < 1:
+                raise GreenlocError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("train_sequences", "test_sequences"):
+            seqs = getattr(self, name)
+            if len(set(seqs)) != len(seqs):
+                raise GreenlocError(f"{name} lists a sequence twice: {list(seqs)}")
+        both = sorted(set(self.train_sequences) & set(self.test_sequences))
+        if both:
+            raise GreenlocError(
+                f"sequences {both} are both training and test sequences; a test sequence "
+                "must never be used for training")
+        if not self.window_seconds > 0:
+            raise GreenlocError(f"window_seconds must be positive, got {self.window_seconds}")
+        if not self.play_seconds >= self.window_seconds:
+            raise GreenlocError(
+                f"play_seconds ({self.play_seconds}) must be at least one window "
+                f"({self.window_seconds} s)")
+        if not self.policies:
+            raise GreenlocError("policies needs at least one value")
+        unknown = [p for p in self.policies if p not in POLICIES]
+        if unknown:
+            raise GreenlocError(
+                f"unknown policies {unknown}; choose from {', '.join(POLICIES)}")
+        if len(set(self.policies)) != len(self.policies):
+            raise GreenlocError(f"policies lists a policy twice: {list(self.policies)}")
+        if self.seed < 0:
+            raise GreenlocError(f"seed must be >= 0, got {self.seed}")
+        if self.agent not in AGENTS:
+            raise GreenlocError(f"agent must be one of {', '.join(AGENTS)}, got {self.agent!r}")
+        if self.label_mode not in LABEL_MODES:
+            raise GreenlocError(f"label_mode must be 'hard' or 'soft', got {self.label_mode!r}")
+        if self.pir_model not in PIR_MODELS:
+            raise GreenlocError(
+                f"pir_model must be one of {', '.join(PIR_MODELS)}, got {self.pir_model!r}")
+        if not 0.0 < self.pir_hit_prob < 1.0:
+            raise GreenlocError(f"pir_hit_prob must be in (0, 1), got {self.pir_hit_prob}")
+        if not self.min_mass > 0:
+            raise GreenlocError(f"min_mass must be positive, got {self.min_mass}")
+        if not self.emission_pseudocounts >= 0:
+            raise GreenlocError(
+                f"emission_pseudocounts must be >= 0, got {self.emission_pseudocounts}")
+        if self.annotator < 0:
+            raise GreenlocError(f"annotator must be >= 0, got {self.annotator}")
+        if not self.min_std_db > 0:
+            raise GreenlocError(f"min_std_db must be positive, got {self.min_std_db}")
+        if not self.smoothing >= 0:
+            raise GreenlocError(f"smoothing must be >= 0, got {self.smoothing}")
+        _check_unit("alpha", self.alpha, open_low=True)
+        _check_unit("gamma", self.gamma)
+        _check_unit("epsilon", self.epsilon)
+        _check_unit("oracle_weight", self.oracle_weight)
+        if not self.tau > 0:
+            raise GreenlocError(f"tau must be positive, got {self.tau}")
+
+    @property
+    def play_windows(self) -> int:
+        """Windows per play (``play_seconds / window_seconds``, rounded)."""
+        return max(1, round(self.play_seconds / self.window_seconds))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists for the sequences and policies), as written to TOML."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
