@@ -203,6 +203,7 @@ def _run_validation_study(root: Path, out: Path, configs: list[Any], workers: in
     from greenloc.experiments.validation import (
         load_validation_data,
         run_validation,
+        split_for_run,
         validation_notes,
     )
     from greenloc.plots import write_validation_report
@@ -215,6 +216,8 @@ def _run_validation_study(root: Path, out: Path, configs: list[Any], workers: in
                                 "trust_cameras")
     data = load_validation_data(root, window_seconds=first.window_seconds,
                                 trust_cameras=first.trust_cameras)
+    for c in configs:
+        split_for_run(data.names, c, 0)  # bad sequence names fail before any output
     for name, remap in sorted(data.remaps.items()):
         if remap:
             from greenloc.datasets import describe_remap

@@ -231,6 +231,11 @@ def reestimation_config(config: ValidationConfig) -> ReestimationConfig:
 def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
                        ) -> pd.DataFrame:
     """Every policy of ``config`` on run ``run``: the per-play records."""
+    with _one_numba_thread():
+        return _run(data, config, run)
+
+
+def _run(data: ValidationData, config: ValidationConfig, run: int) -> pd.DataFrame:
     stream, train_names = make_stream(data, config, run)
     baselines: dict[int, tuple[float, float]] = {}
     reest = reestimation_config(config)
@@ -271,8 +276,7 @@ class ValidationTask:
         return f"{self.config.scenario}-run{self.run:04d}"
 
     def __call__(self) -> pd.DataFrame:
-        with _one_numba_thread():
-            return run_validation_run(self.data, self.config, self.run)
+        return run_validation_run(self.data, self.config, self.run)
 
 
 @contextmanager

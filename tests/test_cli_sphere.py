@@ -1,0 +1,193 @@
+"""The SPHERE commands: validate, sphere-audit, and the SPHERE part of reproduce."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from greenloc.cli import main
+
+ROOMS = ["bath", "bed1", "bed2", "hall", "kitchen", "living", "stairs", "study", "toilet"]
+APS = ["Kitchen_AP", "Lounge_AP", "Upstairs_AP", "Study_AP"]
+GOOD = {
+    "acceleration.csv": "t,x,y,z,Kitchen_AP,Lounge_AP,Upstairs_AP,Study_AP\n"
+                        "0.1,0,0,0,-60,-80,,\n1.2,0,0,0,,-70,,\n3.5,0,0,0,-50,-90,-85,\n",
+    "location_0.csv": "start,end,name,index\n0.0,2.5,kitchen,4\n2.5,4.0,hall,3\n",
+    "video_hallway.csv": "t,centre_2d_x\n2.6,1.0\n",
+    "video_kitchen.csv": "t,centre_2d_x\n0.2,1.0\n",
+    "video_living_room.csv": "t,centre_2d_x\n",
+    "pir.csv": "start,end,name,index\n0.5,1.5,kitchen,4\n",
+    "meta.json": json.dumps({"annotators": [1], "start": 0, "end": 4.0}),
+}
+
+
+def _real_sphere() -> Path | None:
+    env = os.environ.get("GREENLOC_SPHERE")
+    root = Path(__file__).resolve().parents[1]
+    for c in ([Path(env)] if env else []) + [root.parent / "shared" / "sphere"]:
+        if (c / "metadata" / "rooms.json").is_file():
+            return c
+    return None
+
+
+@pytest.fixture
+def sphere() -> Path:
+    path = _real_sphere()
+    if path is None:
+        pytest.skip("real SPHERE data not found: set GREENLOC_SPHERE or place it at "
+                    "<project root>/../shared/sphere")
+    return path
+
+
+def _write(root: Path, overrides: dict[str, str | None]) -> Path:
+    seq = root / "train" / "00001"
+    seq.mkdir(parents=True)
+    for name, text in {**GOOD, **overrides}.items():
+        if text is not None:
+            (seq / name).write_text(text)
+    meta = root / "metadata"
+    meta.mkdir()
+    for name, value in (("rooms.json", ROOMS), ("access_point_names.json", APS),
+                        ("video_locations.json", ["hallway", "kitchen", "living_room"])):
+        (meta / name).write_text(json.dumps(value))
+    return seq
+
+
+def test_validate_small_run_writes_every_output(sphere: Path, tmp_path: Path) -> None:
+    out = tmp_path / "val"
+    args = ["validate", "--sphere", str(sphere), "--out", str(out), "--scenario", "B",
+            "--runs", "2", "--policies", "greedy,softmax", "--workers", "1", "--no-progress"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "applying camera:kitchen -> living" in result.output
+    for name in ("records.parquet", "table1.csv", "table1.md", "table2.csv", "table2.md",
+                 "paired_test.csv", "report.md", "config.toml"):
+        assert (out / name).is_file(), name
+    assert sorted(p.name for p in (out / "parts").iterdir()) == ["B-run0000.parquet",
+                                                                "B-run0001.parquet"]
+    assert list((out / "figures").glob("fig14_*B.png")) and list((out / "figures").glob("*.pdf"))
+    records = pd.read_parquet(out / "records.parquet")
+    for col in ("scenario", "run", "policy", "play", "fraction", "mode", "err_control_m",
+                "err_reinforced_m", "err_reinforced_rss_m", "oracle_seconds"):
+        assert col in records.columns
+    assert set(records["sequence"]) == {"00006", "00007", "00008"}
+    config = (out / "config.toml").read_text()
+    assert 'train_sequences = [\n    "00001",' in config and "[camera_remaps.00007]" in config
+    report = (out / "report.md").read_text()
+    assert "Camera audit" in report and "4.8 m" in report and "Shapes" in report
+    # the same command again resumes: nothing to do, same records
+    again = CliRunner().invoke(main, args)
+    assert again.exit_code == 0, again.output
+    pd.testing.assert_frame_equal(records, pd.read_parquet(out / "records.parquet"))
+
+
+def test_validate_config_file_and_bad_options(sphere: Path, tmp_path: Path) -> None:
+    cfg = tmp_path / "v.toml"
+    cfg.write_text('[validation]\nruns = 1\npolicies = ["greedy"]\ntrain_sequences = '
+                   '["00001", "00002"]\ntest_sequences = ["00004"]\nplay_seconds = 120\n')
+    out = tmp_path / "v"
+    result = CliRunner().invoke(main, ["validate", "--sphere", str(sphere), "--out", str(out),
+                                       "--config", str(cfg), "--no-progress", "--workers", "1"])
+    assert result.exit_code == 0, result.output
+    records = pd.read_parquet(out / "records.parquet")
+    assert set(records["sequence"]) == {"00004"}
+    assert set(records["train_sequences"]) == {"00001,00002"}
+    assert records["n_windows"].min() >= 60 and records["n_windows"].max() <= 180
+    for bad, words in (
+        (["--train-sequences", "00001,00042"], "00042"),
+        (["--train-count", "2", "--train-sequences", "00001"], "either --train-count"),
+        (["--label-mode", "fuzzy"], "label_mode"),
+        (["--runs", "0"], "runs must be >= 1"),
+        (["--train-sequences", "00001", "--test-sequences", "00001"], "both training and test"),
+    ):
+        res = CliRunner().invoke(main, ["validate", "--sphere", str(sphere), "--out",
+                                        str(tmp_path / "bad"), "--no-progress", *bad])
+        assert res.exit_code == 2, (bad, res.output)
+        assert words in res.output and "Traceback" not in res.output
+        assert len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_sphere_audit_prints_the_swap(sphere: Path) -> None:
+    result = CliRunner().invoke(main, ["sphere-audit", str(sphere)])
+    assert result.exit_code == 0, result.output
+    out = result.output
+    for seq in ("00007", "00008"):
+        assert f"{seq}: remap camera:kitchen -> living, camera:living_room -> kitchen" in out
+    for seq in ("00001", "00002", "00003", "00004", "00005", "00006"):
+        assert f"{seq}: remap" not in out
+        assert f"| {seq} | kitchen | kitchen |" in out
+    assert "2 of 8 labelled sequences need a camera remap: 00007, 00008" in out
+
+
+@pytest.mark.parametrize(("overrides", "file", "words"), [
+    ({"video_kitchen.csv": None}, "video_kitchen.csv", "file not found"),
+    ({"acceleration.csv": "t,x,y,z,Kitchen_AP\n0.1,0,0,0,-60\n"}, "acceleration.csv",
+     "missing column"),
+    ({"acceleration.csv": GOOD["acceleration.csv"] + "3.9,0,0\n"}, "acceleration.csv",
+     "line 5"),
+    ({"location_0.csv": "start,end,name,index\n0.0,2.5,garage,4\n"}, "location_0.csv",
+     "unknown room 'garage'"),
+    ({"acceleration.csv": "t,x,y,z,Kitchen_AP,Lounge_AP,Upstairs_AP,Study_AP\n"
+                          "2.0,0,0,0,-60,,,\n1.0,0,0,0,-61,,,\n"}, "acceleration.csv",
+     "backwards"),
+])
+def test_bad_input_exits_2_naming_the_file(tmp_path: Path, overrides: dict[str, str | None],
+                                           file: str, words: str) -> None:
+    root = tmp_path / "broken"
+    _write(root, overrides)
+    for args in (["sphere-audit", str(root)],
+                 ["validate", "--sphere", str(root), "--out", str(tmp_path / "o"), "--runs",
+                  "1", "--no-progress"]):
+        result = CliRunner().invoke(main, args)
+        assert result.exit_code == 2, (args, result.output)
+        line = result.output.strip()
+        assert len(line.splitlines()) == 1 and "Traceback" not in line, line
+        assert line.startswith("greenloc: error: ") and file in line and words in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_missing_data_folder_exits_2(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GREENLOC_SPHERE", raising=False)
+    res = CliRunner().invoke(main, ["validate", "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "--sphere PATH" in res.output
+    res = CliRunner().invoke(main, ["sphere-audit", str(tmp_path / "nowhere")])
+    assert res.exit_code == 2 and "nowhere" in res.output
+
+
+def test_reproduce_skips_sphere_without_data(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("GREENLOC_SPHERE", raising=False)
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[simulation]\naps = [5]\ncells = [10]\ncoverage = [1.0]\npolicies = "
+                   '["greedy"]\nlayouts = 1\nplays = 3\nsteps = 10\n')
+    out = tmp_path / "all"
+    result = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--config", str(cfg),
+                                       "--workers", "1", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    assert (out / "simulation" / "records.parquet").is_file()
+    notes = [ln for ln in result.output.splitlines() if ln.startswith("sphere: skipped")]
+    assert len(notes) == 1 and "--sphere PATH" in notes[0]
+    assert not (out / "sphere").exists()
+
+
+def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[simulation]\naps = [5]\ncells = [10]\ncoverage = [1.0]\npolicies = "
+                   '["greedy"]\nlayouts = 1\nplays = 3\nsteps = 10\n\n[validation]\nruns = 2\n'
+                   'policies = ["greedy"]\n')
+    out = tmp_path / "all"
+    result = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--config", str(cfg),
+                                       "--sphere", str(sphere), "--workers", "1",
+                                       "--no-progress"])
+    assert result.exit_code == 0, result.output
+    records = pd.read_parquet(out / "sphere" / "records.parquet")
+    assert sorted(records["scenario"].unique()) == ["A", "B"]
+    assert (out / "sphere" / "scenario-A" / "parts" / "A-run0001.parquet").is_file()
+    assert (out / "sphere" / "scenario-B" / "parts" / "B-run0001.parquet").is_file()
+    table1 = pd.read_csv(out / "sphere" / "table1.csv")
+    assert set(table1["scenario"]) == {"A", "B"}
