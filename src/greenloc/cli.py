@@ -211,11 +211,12 @@ def _run_validation_study(root: Path, out: Path, configs: list[Any], workers: in
     start = time.perf_counter()
     first = configs[0]
     for c in configs[1:]:
-        if (c.window_seconds, c.trust_cameras) != (first.window_seconds, first.trust_cameras):
-            raise GreenlocError("the scenarios of one study must share window_seconds and "
-                                "trust_cameras")
+        if ((c.window_seconds, c.trust_cameras, c.annotator)
+                != (first.window_seconds, first.trust_cameras, first.annotator)):
+            raise GreenlocError("the scenarios of one study must share window_seconds, "
+                                "trust_cameras and annotator")
     data = load_validation_data(root, window_seconds=first.window_seconds,
-                                trust_cameras=first.trust_cameras)
+                                trust_cameras=first.trust_cameras, annotator=first.annotator)
     for c in configs:
         split_for_run(data.names, c, 0)  # bad sequence names fail before any output
     for name, remap in sorted(data.remaps.items()):

@@ -208,3 +208,14 @@ def test_new_ap_is_left_out_then_learned(data: ValidationData) -> None:
     assert not scored[["err_control_m", "err_reinforced_m", "err_reinforced_rss_m"]].isna() \
         .any().any()
     assert len(scored) == len(frame)
+
+
+def test_records_same_on_dask(data: ValidationData, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    cfg = ValidationConfig(runs=2, policies=("epsilon-greedy",), seed=3)
+    local = run_validation(cfg, data, tmp_path / "local", workers=1, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask = run_validation(cfg, data, tmp_path / "dask",
+                              dask_scheduler=cluster.scheduler_address, progress=False)
+    pd.testing.assert_frame_equal(local, dask)

@@ -385,15 +385,16 @@ def validation_notes(records: pd.DataFrame, data: ValidationData,
     """The notes of the validation report: data against the paper's, the camera audit
     and remaps, the method's settings, and the shapes of the curves by quarter."""
     n_seq = len(data.sequences)
+    k = configs[0].train_count if configs else 3
     control = float(records["err_control_m"].mean())
     parts = [
         "### Data and protocol against the paper\n",
         f"- The paper used 19 labelled SPHERE experiments (labels not public) and trained on "
         f"3 of them (about 15 %). The public release has 10 labelled sequences; this copy "
-        f"holds {n_seq} ({', '.join(data.names)}). Scenario A keeps the protocol (3 random "
+        f"holds {n_seq} ({', '.join(data.names)}). Scenario A keeps the protocol ({k} random "
         f"training sequences per run, the others in a random order as the test stream), so "
-        f"3 of {n_seq} sequences train ({3 / n_seq:.0%}) and each run's stream is "
-        f"{n_seq - 3} sequences long instead of 16.",
+        f"{k} of {n_seq} sequences train ({k / n_seq:.0%}) and each run's stream is "
+        f"{n_seq - k} sequences long instead of 16.",
         "- Scenario B is a changed environment: training on sequences with one set of APs, "
         "testing on sequences with another (Lounge AP gone, Study AP new); only the test "
         "order varies between its runs.",
