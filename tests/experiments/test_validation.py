@@ -219,3 +219,35 @@ def test_records_same_on_dask(data: ValidationData, tmp_path: Path) -> None:
         dask = run_validation(cfg, data, tmp_path / "dask",
                               dask_scheduler=cluster.scheduler_address, progress=False)
     pd.testing.assert_frame_equal(local, dask)
+
+
+# ------------------------------------------------ the emission pseudo-counts option
+
+
+def test_emission_pseudocounts_weigh_the_update_by_its_evidence() -> None:
+    from greenloc.reestimate import ReestimationConfig, weighted_update
+
+    model = GaussianHMM.from_params([0.5, 0.5], [[0.9, 0.1], [0.1, 0.9]],
+                                    [[-60.0, np.nan], [-80.0, np.nan]], [[2.0, 1.0], [2.0, 1.0]])
+    x = np.array([[-50.0, -70.0], [-52.0, -72.0], [-54.0, np.nan], [-90.0, -95.0]])
+    labels = np.array([0, 0, 0, -1])
+    plain = weighted_update(model, x, labels=labels, config=ReestimationConfig())
+    same = weighted_update(model, x, labels=labels,
+                           config=ReestimationConfig(emission_pseudocounts=0.0))
+    np.testing.assert_array_equal(plain.means_, same.means_)
+    kappa = 6.0
+    new = weighted_update(model, x, labels=labels,
+                          config=ReestimationConfig(emission_pseudocounts=kappa))
+    w = 0.7 * 3 / (3 + kappa)                       # state 0 has 3 readings of AP 0
+    assert new.means_[0, 0] == pytest.approx((1 - w) * -60 + w * -52)
+    assert new.means_[1, 0] == -80.0                # no sample: unchanged
+    # AP 1 was modelled nowhere: the play's house-wide Gaussian stands for the old one,
+    # state 0's two readings are blended into it, state 1 keeps it
+    pooled = np.mean([-70.0, -72.0, -95.0])
+    w1 = 0.7 * 2 / (2 + kappa)
+    assert new.means_[1, 1] == pytest.approx(pooled)
+    assert new.means_[0, 1] == pytest.approx((1 - w1) * pooled + w1 * -71.0)
+    assert plain.means_[0, 1] == pytest.approx(-71.0)  # kappa = 0: the samples' mean
+    assert np.isfinite(new.stds_).all() and (new.stds_ >= 1.0).all()
+    with pytest.raises(GreenlocError):
+        ReestimationConfig(emission_pseudocounts=-1.0)
