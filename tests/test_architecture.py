@@ -49,7 +49,7 @@ def test_layers_import_only_downwards() -> None:
 
 def test_nothing_imports_the_cli() -> None:
     for source in ROOT.rglob("*.py"):
-        if source.name != "cli.py":
+        if source.name not in ("cli.py", "__main__.py"):
             assert "cli" not in _greenloc_imports(source), source
 
 
