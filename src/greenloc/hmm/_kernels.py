@@ -1,11 +1,30 @@
 """Compiled kernels of the HMM engine (numba, cached on disk).
 
-All kernels work on a batch ``(B, T, ...)`` and run the sequences in parallel.
-Forward-backward uses per-step scaling in probability space, with a log-space
-fallback for a step whose scaled mass underflows, so that extreme inputs (very
-small standard deviations, RSS far from every mean, sparse transitions) give exact
-posteriors instead of NaN. A sequence whose evidence is impossible under the model
-(every state has zero probability at some step) is reported through ``status``.
+The inference kernels take a batch of RSS sequences ``x`` (B, T, M) with the
+emission parameters and evidence, and run the sequences in parallel (one parallel
+region per call); each sequence computes its emission log-likelihoods in the thread
+that runs it, so no (B, T, N) temporary is needed.
+
+Forward-backward has two exact schemes, chosen per call from ``transmat``:
+
+* **Scaled** (every transition probability >= ``DENSE_MIN``): probability space,
+  each forward and backward vector rescaled to sum 1, with a log-space redo of a
+  step whose scaled mass underflows (``_TINY``). Entries that underflow to zero are
+  then harmless: every state reaches every other with probability >= ``DENSE_MIN``,
+  so the kept entries carry the next step with relative mass >= DENSE_MIN / N while
+  a lost one carried < e^-700 / DENSE_MIN, far below rounding.
+* **Log** (some transition is zero or tiny): the forward and backward vectors are
+  kept as logarithms (shifted to a maximum of 0), so that a state whose mass is
+  e^-5000 relative to the best one is still represented, which matters when a later
+  hard label can only be reached through it (with sparse transitions the scaled
+  scheme would drop such a route and report possible evidence as impossible). The
+  matrix-vector product is still done in probability space on ``exp(log alpha)``;
+  an entry whose sum falls below ``_THR`` (where terms lost to underflow could
+  matter) is recomputed by a log-sum-exp over its column (row for the backward pass).
+
+Viterbi runs in log space. A sequence whose evidence is impossible under the model
+(no state path has positive probability) is reported through ``status`` (why) and
+``fail_step`` (the first step at which no path survives).
 """
 
 from __future__ import annotations
@@ -16,41 +35,77 @@ import numpy as np
 from numba import njit, prange
 
 _LOG_2PI = math.log(2.0 * math.pi)
-# Below this a scaled sum is treated as underflowed and the step is redone in logs.
+# Scaled scheme: below this a scaled sum is treated as underflowed and redone in logs.
 _TINY = 1e-280
+# Log scheme: a probability-space sum below this is recomputed by log-sum-exp. Terms
+# lost to underflow are < e^-708 each, so above e^-600 they are below rounding.
+_THR = math.exp(-600.0)
+# Smallest transition probability for which the scaled scheme is exact.
+DENSE_MIN = 1e-30
 
 STATUS_OK = 0
-STATUS_IMPOSSIBLE = 1
+STATUS_NO_STATE = 1  # the evidence rules out every state at fail_step
+STATUS_UNREACHABLE = 2  # no path reaches the states allowed at fail_step
 
 
-@njit(cache=True, parallel=True, fastmath=False)
+@njit(cache=True)
+def _emission_tables(means, stds):  # pragma: no cover - compiled
+    """(M, N) tables of means, 1/std and log-normaliser, so that the loop over states is
+    contiguous; an unmodelled (NaN) mean gets zeros and so contributes exactly 0."""
+    n_states, n_aps = means.shape
+    mu = np.zeros((n_aps, n_states))
+    inv = np.zeros((n_aps, n_states))
+    norm = np.zeros((n_aps, n_states))
+    for k in range(n_aps):
+        for j in range(n_states):
+            m = means[j, k]
+            if not math.isnan(m):
+                mu[k, j] = m
+                inv[k, j] = 1.0 / stds[j, k]
+                norm[k, j] = -math.log(stds[j, k]) - 0.5 * _LOG_2PI
+    return mu, inv, norm
+
+
+@njit(cache=True, inline="always")
+def _emission_row(x_t, mu, inv, norm, evidence, has_evidence, b, t,
+                  row):  # pragma: no cover - compiled
+    """row = log-likelihood of the readings x_t (NaN left out) plus evidence[b, t]."""
+    n_aps, n_states = mu.shape
+    for j in range(n_states):
+        row[j] = 0.0
+    for k in range(n_aps):
+        xv = x_t[k]
+        if math.isnan(xv):
+            continue
+        mu_k = mu[k]
+        inv_k = inv[k]
+        norm_k = norm[k]
+        for j in range(n_states):
+            z = (xv - mu_k[j]) * inv_k[j]
+            row[j] += norm_k[j] - 0.5 * z * z
+    if has_evidence:
+        ev = evidence[b, t]
+        for j in range(n_states):
+            row[j] += ev[j]
+
+
+@njit(cache=True, parallel=True)
 def emission_loglik(x, means, stds, evidence, out):  # pragma: no cover - compiled
     """Per-step per-state log-likelihood of RSS ``x`` (B, T, M) into ``out`` (B, T, N).
 
     NaN readings and NaN means are left out of the sum. ``evidence`` (B, T, N) is
     added (pass a zero-size array for none).
     """
-    n_batch, n_steps, n_aps = x.shape
-    n_states = means.shape[0]
-    inv_std = 1.0 / stds
-    log_norm = -np.log(stds) - 0.5 * _LOG_2PI
+    n_batch, n_steps, _ = x.shape
+    mu, inv, norm = _emission_tables(means, stds)
     has_evidence = evidence.shape[0] > 0
-    for b in prange(n_batch):
-        for t in range(n_steps):
-            for j in range(n_states):
-                acc = 0.0
-                for k in range(n_aps):
-                    xv = x[b, t, k]
-                    mu = means[j, k]
-                    if math.isnan(xv) or math.isnan(mu):
-                        continue
-                    z = (xv - mu) * inv_std[j, k]
-                    acc += log_norm[j, k] - 0.5 * z * z
-                if has_evidence:
-                    acc += evidence[b, t, j]
-                out[b, t, j] = acc
+    for bt in prange(n_batch * n_steps):
+        b = bt // n_steps
+        t = bt - b * n_steps
+        _emission_row(x[b, t], mu, inv, norm, evidence, has_evidence, b, t, out[b, t])
 
 
+# --------------------------------------------------------------------------- helpers
 @njit(cache=True)
 def _logsumexp(v):  # pragma: no cover - compiled
     m = -np.inf
@@ -66,8 +121,26 @@ def _logsumexp(v):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def _logsumexp_sum(a, b):  # pragma: no cover - compiled
+    """log(sum_i exp(a[i] + b[i])), skipping -inf terms."""
+    m = -np.inf
+    for i in range(a.shape[0]):
+        v = a[i] + b[i]
+        if v > m:
+            m = v
+    if m == -np.inf:
+        return -np.inf
+    s = 0.0
+    for i in range(a.shape[0]):
+        v = a[i] + b[i]
+        if v > -np.inf:
+            s += math.exp(v - m)
+    return m + math.log(s)
+
+
+@njit(cache=True)
 def _normalise_from_logs(logv, out):  # pragma: no cover - compiled
-    """out = exp(logv) / sum(exp(logv)); returns False when every entry is -inf."""
+    """out = exp(logv) / sum(exp(logv)) (in place allowed); False when all are -inf."""
     m = -np.inf
     for i in range(logv.shape[0]):
         if logv[i] > m:
@@ -79,209 +152,433 @@ def _normalise_from_logs(logv, out):  # pragma: no cover - compiled
         out[i] = math.exp(logv[i] - m)
         s += out[i]
     for i in range(logv.shape[0]):
-        out[i] /= s
+        out[i] /= s  # a division, so that a single surviving state gets exactly 1
     return True
 
 
+@njit(cache=True, inline="always")
+def _safe_log(v):  # pragma: no cover - compiled
+    return math.log(v) if v > 0.0 else -np.inf
+
+
+@njit(cache=True, inline="always")
+def _all_minus_inf(v):  # pragma: no cover - compiled
+    for i in range(v.shape[0]):
+        if v[i] > -np.inf:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _predict(prev, transmat, out):  # pragma: no cover - compiled
+    """out = prev @ transmat, summed over i in order (state loop contiguous)."""
+    n_states = out.shape[0]
+    for j in range(n_states):
+        out[j] = 0.0
+    # (no test for a == 0: a branch here stops the loop from vectorising)
+    for i in range(n_states):
+        a = prev[i]
+        row = transmat[i]
+        for j in range(n_states):
+            out[j] += a * row[j]
+
+
+# ------------------------------------------------------------------- scaled scheme
+@njit(cache=True, inline="always")
+def _scaled_forward_step(logb_t, prev, first, startprob, transmat, alpha_t, sb_t, work,
+                         work2):  # pragma: no cover - compiled
+    """alpha_t (sum 1) from alpha_{t-1}; sb_t = exp(logb_t - max). Returns (log scale, status)."""
+    n_states = logb_t.shape[0]
+    m = -np.inf
+    for j in range(n_states):
+        if logb_t[j] > m:
+            m = logb_t[j]
+    if m == -np.inf:
+        return -np.inf, STATUS_NO_STATE
+    for j in range(n_states):
+        sb_t[j] = math.exp(logb_t[j] - m)
+    if first:
+        for j in range(n_states):
+            work[j] = startprob[j]
+    else:
+        _predict(prev, transmat, work)
+    c = 0.0
+    for j in range(n_states):
+        v = work[j] * sb_t[j]
+        alpha_t[j] = v
+        c += v
+    if c > _TINY:
+        inv = 1.0 / c
+        for j in range(n_states):
+            alpha_t[j] *= inv
+        return math.log(c) + m, STATUS_OK
+    for j in range(n_states):
+        work2[j] = _safe_log(work[j]) + logb_t[j] - m
+    lse = _logsumexp(work2)
+    if lse == -np.inf:
+        return -np.inf, STATUS_UNREACHABLE
+    _normalise_from_logs(work2, alpha_t)
+    return lse + m, STATUS_OK
+
+
+@njit(cache=True, inline="always")
+def _scaled_posterior_row(row, beta, work2):  # pragma: no cover - compiled
+    """row (alpha_t) <- alpha_t * beta_t normalised; False when the product is all zero."""
+    n_states = row.shape[0]
+    s = 0.0
+    for j in range(n_states):
+        v = row[j] * beta[j]
+        work2[j] = v
+        s += v
+    if s > _TINY:
+        for j in range(n_states):
+            row[j] = work2[j] / s  # a division: a single surviving state gets exactly 1
+        return True
+    for j in range(n_states):
+        work2[j] = _safe_log(row[j]) + _safe_log(beta[j])
+    return _normalise_from_logs(work2, row)
+
+
 @njit(cache=True)
-def _forward_backward_one(logb, startprob, transmat, log_transmat, post, scaled_b, alpha, beta,
-                          step_max, work, work2):  # pragma: no cover - compiled
-    """Forward-backward on one sequence; returns (log-likelihood, status)."""
+def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb, work,
+                   work2, beta, beta_new):  # pragma: no cover - compiled
+    """Scaled forward-backward on one sequence; returns (log-likelihood, status, step).
+
+    ``post`` holds alpha during the forward pass and is turned into the posteriors
+    by the backward pass.
+    """
     n_steps, n_states = logb.shape
     loglik = 0.0
-    # scaled emissions exp(logb - max_t)
     for t in range(n_steps):
-        m = -np.inf
-        for j in range(n_states):
-            if logb[t, j] > m:
-                m = logb[t, j]
-        if m == -np.inf:
-            return -np.inf, STATUS_IMPOSSIBLE
-        step_max[t] = m
-        for j in range(n_states):
-            scaled_b[t, j] = math.exp(logb[t, j] - m)
-    # forward
-    for t in range(n_steps):
-        if t == 0:
-            for j in range(n_states):
-                work[j] = startprob[j]
-        else:
-            for j in range(n_states):
-                acc = 0.0
-                for i in range(n_states):
-                    acc += alpha[t - 1, i] * transmat[i, j]
-                work[j] = acc
-        c = 0.0
-        for j in range(n_states):
-            alpha[t, j] = work[j] * scaled_b[t, j]
-            c += alpha[t, j]
-        if c > _TINY:
-            for j in range(n_states):
-                alpha[t, j] /= c
-            loglik += math.log(c) + step_max[t]
-        else:
-            for j in range(n_states):
-                pred = work[j]
-                work2[j] = (math.log(pred) if pred > 0.0 else -np.inf) + logb[t, j] - step_max[t]
-            lse = _logsumexp(work2)
-            if lse == -np.inf:
-                return -np.inf, STATUS_IMPOSSIBLE
-            _normalise_from_logs(work2, alpha[t])
-            loglik += lse + step_max[t]
-    # backward (each beta_t rescaled to sum 1; the scale cancels in the posterior)
+        prev = post[t - 1] if t > 0 else post[0]
+        inc, st = _scaled_forward_step(logb[t], prev, t == 0, startprob, transmat, post[t],
+                                       sb[t], work, work2)
+        if st != STATUS_OK:
+            return -np.inf, st, t
+        loglik += inc
     for j in range(n_states):
-        beta[n_steps - 1, j] = 1.0 / n_states
+        beta[j] = 1.0
+    if not _scaled_posterior_row(post[n_steps - 1], beta, work2):
+        return -np.inf, STATUS_UNREACHABLE, n_steps - 1
     for t in range(n_steps - 2, -1, -1):
+        sb_next = sb[t + 1]
         for j in range(n_states):
-            work[j] = scaled_b[t + 1, j] * beta[t + 1, j]
+            work[j] = sb_next[j] * beta[j]
+        # beta_new = transmat @ work, summed over j in order (state loop contiguous)
+        for i in range(n_states):
+            beta_new[i] = 0.0
+        for j in range(n_states):
+            w = work[j]
+            col = transmat_t[j]
+            for i in range(n_states):
+                beta_new[i] += col[i] * w
         s = 0.0
         for i in range(n_states):
-            acc = 0.0
-            for j in range(n_states):
-                acc += transmat[i, j] * work[j]
-            beta[t, i] = acc
-            s += acc
+            s += beta_new[i]
         if s > _TINY:
+            inv = 1.0 / s
             for i in range(n_states):
-                beta[t, i] /= s
+                beta_new[i] *= inv
         else:
-            for j in range(n_states):
-                bj = beta[t + 1, j]
-                work[j] = (math.log(bj) if bj > 0.0 else -np.inf) + logb[t + 1, j] - step_max[t + 1]
-            for i in range(n_states):
-                for j in range(n_states):
-                    work2[j] = log_transmat[i, j] + work[j]
-                beta[t, i] = _logsumexp(work2)
-            if not _normalise_from_logs(beta[t].copy(), beta[t]):
-                return -np.inf, STATUS_IMPOSSIBLE
-    # posterior
-    for t in range(n_steps):
-        s = 0.0
-        for j in range(n_states):
-            post[t, j] = alpha[t, j] * beta[t, j]
-            s += post[t, j]
-        if s > _TINY:
-            for j in range(n_states):
-                post[t, j] /= s
-        else:
-            for j in range(n_states):
-                a = alpha[t, j]
-                bb = beta[t, j]
-                work2[j] = (math.log(a) if a > 0.0 else -np.inf) + (
-                    math.log(bb) if bb > 0.0 else -np.inf)
-            if not _normalise_from_logs(work2, post[t]):
-                return -np.inf, STATUS_IMPOSSIBLE
-    return loglik, STATUS_OK
-
-
-@njit(cache=True, parallel=True)
-def forward_backward(logb, startprob, transmat, post, loglik, status):  # pragma: no cover
-    """Posterior marginals ``post`` (B, T, N), log-likelihoods and status per sequence."""
-    n_batch, n_steps, n_states = logb.shape
-    log_transmat = np.log(transmat)
-    for b in prange(n_batch):
-        scaled_b = np.empty((n_steps, n_states))
-        alpha = np.empty((n_steps, n_states))
-        beta = np.empty((n_steps, n_states))
-        step_max = np.empty(n_steps)
-        work = np.empty(n_states)
-        work2 = np.empty(n_states)
-        ll, st = _forward_backward_one(logb[b], startprob, transmat, log_transmat, post[b],
-                                       scaled_b, alpha, beta, step_max, work, work2)
-        loglik[b] = ll
-        status[b] = st
-
-
-@njit(cache=True, parallel=True)
-def forward_loglik(logb, startprob, transmat, loglik, status):  # pragma: no cover - compiled
-    """Log-likelihood of each sequence by the scaled forward pass alone."""
-    n_batch, n_steps, n_states = logb.shape
-    for b in prange(n_batch):
-        alpha = np.empty(n_states)
-        work = np.empty(n_states)
-        work2 = np.empty(n_states)
-        ll = 0.0
-        ok = True
-        for t in range(n_steps):
+            lb_next = logb[t + 1]
             m = -np.inf
             for j in range(n_states):
-                if logb[b, t, j] > m:
-                    m = logb[b, t, j]
-            if m == -np.inf:
-                ok = False
-                break
+                if lb_next[j] > m:
+                    m = lb_next[j]
             for j in range(n_states):
-                if t == 0:
-                    work[j] = startprob[j]
-                else:
-                    acc = 0.0
-                    for i in range(n_states):
-                        acc += alpha[i] * transmat[i, j]
-                    work[j] = acc
-            c = 0.0
-            for j in range(n_states):
-                work2[j] = work[j] * math.exp(logb[b, t, j] - m)
-                c += work2[j]
-            if c > _TINY:
-                for j in range(n_states):
-                    alpha[j] = work2[j] / c
-                ll += math.log(c) + m
+                work[j] = _safe_log(beta[j]) + lb_next[j] - m
+            for i in range(n_states):
+                beta_new[i] = _logsumexp_sum(log_transmat[i], work)
+            if not _normalise_from_logs(beta_new, beta_new):
+                return -np.inf, STATUS_UNREACHABLE, t
+        if not _scaled_posterior_row(post[t], beta_new, work2):
+            return -np.inf, STATUS_UNREACHABLE, t
+        for i in range(n_states):
+            beta[i] = beta_new[i]
+    return loglik, STATUS_OK, -1
+
+
+# ---------------------------------------------------------------------- log scheme
+@njit(cache=True, inline="always")
+def _log_forward_step(logb_t, prev, first, log_start, transmat, log_transmat_t, la_t, pvec,
+                      work):  # pragma: no cover - compiled
+    """log alpha_t (max 0) from log alpha_{t-1} (max 0). Returns (log scale, status)."""
+    n_states = logb_t.shape[0]
+    if _all_minus_inf(logb_t):
+        return -np.inf, STATUS_NO_STATE
+    if first:
+        for j in range(n_states):
+            la_t[j] = log_start[j] + logb_t[j]
+    else:
+        for i in range(n_states):
+            pvec[i] = math.exp(prev[i])
+        _predict(pvec, transmat, work)
+        for j in range(n_states):
+            lb = logb_t[j]
+            if lb == -np.inf:
+                la_t[j] = -np.inf
+            elif work[j] >= _THR:
+                la_t[j] = math.log(work[j]) + lb
             else:
-                for j in range(n_states):
-                    pred = work[j]
-                    work2[j] = (math.log(pred) if pred > 0.0 else -np.inf) + logb[b, t, j] - m
-                lse = _logsumexp(work2)
-                if lse == -np.inf:
-                    ok = False
-                    break
-                _normalise_from_logs(work2, alpha)
-                ll += lse + m
-        if ok:
-            loglik[b] = ll
-            status[b] = STATUS_OK
-        else:
-            loglik[b] = -np.inf
-            status[b] = STATUS_IMPOSSIBLE
+                la_t[j] = _logsumexp_sum(prev, log_transmat_t[j]) + lb
+    m = -np.inf
+    for j in range(n_states):
+        if la_t[j] > m:
+            m = la_t[j]
+    if m == -np.inf:
+        return -np.inf, STATUS_UNREACHABLE
+    for j in range(n_states):
+        la_t[j] -= m
+    return m, STATUS_OK
+
+
+@njit(cache=True, inline="always")
+def _log_posterior_row(row, lbeta):  # pragma: no cover - compiled
+    """row (log alpha_t) <- posterior exp(la + lb) normalised; False when all -inf."""
+    for j in range(row.shape[0]):
+        row[j] = row[j] + lbeta[j]
+    return _normalise_from_logs(row, row)
+
+
+@njit(cache=True)
+def _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t, post,
+                vbuf, qbuf, acc, lbeta, lbeta_new):  # pragma: no cover - compiled
+    """Log-scheme forward-backward on one sequence; returns (log-likelihood, status, step).
+
+    ``post`` holds log alpha during the forward pass.
+    """
+    n_steps, n_states = logb.shape
+    loglik = 0.0
+    for t in range(n_steps):
+        prev = post[t - 1] if t > 0 else post[0]
+        inc, st = _log_forward_step(logb[t], prev, t == 0, log_start, transmat, log_transmat_t,
+                                    post[t], qbuf, acc)
+        if st != STATUS_OK:
+            return -np.inf, st, t
+        loglik += inc
+    s = 0.0
+    for j in range(n_states):
+        s += math.exp(post[n_steps - 1, j])
+    loglik += math.log(s)
+    for j in range(n_states):
+        lbeta[j] = 0.0
+    if not _log_posterior_row(post[n_steps - 1], lbeta):
+        return -np.inf, STATUS_UNREACHABLE, n_steps - 1
+    for t in range(n_steps - 2, -1, -1):
+        la = post[t]
+        lb_next = logb[t + 1]
+        vmax = -np.inf
+        for j in range(n_states):
+            v = lb_next[j] + lbeta[j]
+            vbuf[j] = v
+            if v > vmax:
+                vmax = v
+        if vmax == -np.inf:
+            return -np.inf, STATUS_UNREACHABLE, t + 1
+        for j in range(n_states):
+            vbuf[j] -= vmax
+            qbuf[j] = math.exp(vbuf[j])
+        for i in range(n_states):
+            acc[i] = 0.0
+        for j in range(n_states):
+            q = qbuf[j]
+            col = transmat_t[j]
+            for i in range(n_states):
+                acc[i] += col[i] * q
+        mx = -np.inf
+        for i in range(n_states):
+            if la[i] == -np.inf:
+                # alpha_t(i) = 0 exactly: the posterior is 0 and no reachable state at
+                # t - 1 moves into i, so beta_t(i) is never used.
+                lbeta_new[i] = -np.inf
+            elif acc[i] >= _THR:
+                lbeta_new[i] = math.log(acc[i])
+            else:
+                lbeta_new[i] = _logsumexp_sum(log_transmat[i], vbuf)
+            if lbeta_new[i] > mx:
+                mx = lbeta_new[i]
+        if mx == -np.inf:
+            return -np.inf, STATUS_UNREACHABLE, t
+        for i in range(n_states):
+            lbeta_new[i] -= mx
+        if not _log_posterior_row(la, lbeta_new):
+            return -np.inf, STATUS_UNREACHABLE, t
+        for i in range(n_states):
+            lbeta[i] = lbeta_new[i]
+    return loglik, STATUS_OK, -1
+
+
+# ------------------------------------------------------------------------- entries
+# Each entry takes the RSS ``x`` (B, T, M), ``means``/``stds`` (N, M) and ``evidence``
+# (B, T, N, or zero-size for none) and computes the emission terms of a sequence in the
+# thread that runs it: one parallel region per call, and no (B, T, N) temporary. The
+# body of each parallel loop is one call to a per-sequence function (fast to compile).
+@njit(cache=True)
+def _transition_tables(startprob, transmat):  # pragma: no cover - compiled
+    """Transposed and log tables, and whether the scaled scheme applies.
+
+    (Outside the parallel kernels: array expressions there become parallel loops of
+    their own, which are slow to compile and gain nothing at this size.)
+    """
+    transmat_t = np.ascontiguousarray(transmat.T)
+    log_transmat = np.log(transmat)
+    log_transmat_t = np.ascontiguousarray(log_transmat.T)
+    log_start = np.log(startprob)
+    dense = transmat.min() >= DENSE_MIN
+    return transmat_t, log_start, log_transmat, log_transmat_t, dense
+
+
+@njit(cache=True)
+def _transpose(a):  # pragma: no cover - compiled
+    return np.ascontiguousarray(a.T)
+
+
+@njit(cache=True)
+def _fb_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, startprob, transmat,
+                 transmat_t, log_start, log_transmat, log_transmat_t, dense,
+                 post_b):  # pragma: no cover - compiled
+    n_steps = x_b.shape[0]
+    n_states = mu.shape[1]
+    logb = np.empty((n_steps, n_states))
+    for t in range(n_steps):
+        _emission_row(x_b[t], mu, inv, norm, evidence, has_evidence, b, t, logb[t])
+    work = np.empty(n_states)
+    work2 = np.empty(n_states)
+    work3 = np.empty(n_states)
+    beta = np.empty(n_states)
+    beta_new = np.empty(n_states)
+    if dense:
+        sb = np.empty((n_steps, n_states))
+        return _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post_b, sb,
+                              work, work2, beta, beta_new)
+    return _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t,
+                       post_b, work, work2, work3, beta, beta_new)
 
 
 @njit(cache=True, parallel=True)
-def viterbi(logb, log_startprob, log_transmat, paths, logprob, status):  # pragma: no cover
-    """Most likely state path per sequence (log space), its log-probability, status."""
-    n_batch, n_steps, n_states = logb.shape
-    for b in prange(n_batch):
-        delta = np.empty(n_states)
-        new_delta = np.empty(n_states)
-        back = np.empty((n_steps, n_states), dtype=np.int64)
+def forward_backward(x, means, stds, evidence, startprob, transmat, post, loglik, status,
+                     fail_step):  # pragma: no cover - compiled
+    """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
+    mu, inv, norm = _emission_tables(means, stds)
+    has_evidence = evidence.shape[0] > 0
+    transmat_t, log_start, log_transmat, log_transmat_t, dense = _transition_tables(startprob,
+                                                                                    transmat)
+    for b in prange(x.shape[0]):
+        ll, st, where = _fb_sequence(x[b], mu, inv, norm, evidence, has_evidence, b, startprob,
+                                     transmat, transmat_t, log_start, log_transmat,
+                                     log_transmat_t, dense, post[b])
+        loglik[b] = ll
+        status[b] = st
+        fail_step[b] = where
+
+
+@njit(cache=True)
+def _score_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, startprob, transmat,
+                    log_start, log_transmat_t, dense):  # pragma: no cover - compiled
+    n_steps = x_b.shape[0]
+    n_states = mu.shape[1]
+    rows = np.empty((2, n_states))
+    logb_t = np.empty(n_states)
+    sb = np.empty(n_states)
+    work = np.empty(n_states)
+    work2 = np.empty(n_states)
+    ll = 0.0
+    for t in range(n_steps):
+        _emission_row(x_b[t], mu, inv, norm, evidence, has_evidence, b, t, logb_t)
+        cur = rows[t & 1]
+        prev = rows[(t + 1) & 1]
+        if dense:
+            inc, st = _scaled_forward_step(logb_t, prev, t == 0, startprob, transmat, cur, sb,
+                                           work, work2)
+        else:
+            inc, st = _log_forward_step(logb_t, prev, t == 0, log_start, transmat,
+                                        log_transmat_t, cur, sb, work)
+        if st != STATUS_OK:
+            return -np.inf, st, t
+        ll += inc
+    if not dense:
+        last = rows[(n_steps - 1) & 1]
+        s = 0.0
         for j in range(n_states):
-            delta[j] = log_startprob[j] + logb[b, 0, j]
-        for t in range(1, n_steps):
+            s += math.exp(last[j])
+        ll += math.log(s)
+    return ll, STATUS_OK, -1
+
+
+@njit(cache=True, parallel=True)
+def forward_loglik(x, means, stds, evidence, startprob, transmat, loglik, status,
+                   fail_step):  # pragma: no cover - compiled
+    """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
+    mu, inv, norm = _emission_tables(means, stds)
+    has_evidence = evidence.shape[0] > 0
+    _, log_start, _, log_transmat_t, dense = _transition_tables(startprob, transmat)
+    for b in prange(x.shape[0]):
+        ll, st, where = _score_sequence(x[b], mu, inv, norm, evidence, has_evidence, b,
+                                        startprob, transmat, log_start, log_transmat_t, dense)
+        loglik[b] = ll
+        status[b] = st
+        fail_step[b] = where
+
+
+@njit(cache=True)
+def _viterbi_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, log_startprob,
+                      log_transmat_t, path):  # pragma: no cover - compiled
+    n_steps = x_b.shape[0]
+    n_states = mu.shape[1]
+    logb_t = np.empty(n_states)
+    delta = np.empty(n_states)
+    new_delta = np.empty(n_states)
+    back = np.empty((n_steps, n_states), dtype=np.int64)
+    for t in range(n_steps):
+        _emission_row(x_b[t], mu, inv, norm, evidence, has_evidence, b, t, logb_t)
+        if t == 0:
             for j in range(n_states):
+                delta[j] = log_startprob[j] + logb_t[j]
+        else:
+            for j in range(n_states):
+                col = log_transmat_t[j]
                 best = -np.inf
                 arg = 0
                 for i in range(n_states):
-                    v = delta[i] + log_transmat[i, j]
+                    v = delta[i] + col[i]
                     if v > best:
                         best = v
                         arg = i
-                new_delta[j] = best + logb[b, t, j]
+                new_delta[j] = best + logb_t[j]
                 back[t, j] = arg
             for j in range(n_states):
                 delta[j] = new_delta[j]
-        best = -np.inf
-        arg = 0
-        for j in range(n_states):
-            if delta[j] > best:
-                best = delta[j]
-                arg = j
-        if best == -np.inf:
-            status[b] = STATUS_IMPOSSIBLE
-            logprob[b] = -np.inf
-            for t in range(n_steps):
-                paths[b, t] = -1
-            continue
-        status[b] = STATUS_OK
-        logprob[b] = best
-        paths[b, n_steps - 1] = arg
-        for t in range(n_steps - 1, 0, -1):
-            arg = back[t, arg]
-            paths[b, t - 1] = arg
+        if _all_minus_inf(delta):
+            for s in range(n_steps):
+                path[s] = -1
+            st = STATUS_NO_STATE if _all_minus_inf(logb_t) else STATUS_UNREACHABLE
+            return -np.inf, st, t
+    best = -np.inf
+    arg = 0
+    for j in range(n_states):
+        if delta[j] > best:
+            best = delta[j]
+            arg = j
+    path[n_steps - 1] = arg
+    for t in range(n_steps - 1, 0, -1):
+        arg = back[t, arg]
+        path[t - 1] = arg
+    return best, STATUS_OK, -1
+
+
+@njit(cache=True, parallel=True)
+def viterbi(x, means, stds, evidence, log_startprob, log_transmat, paths, logprob, status,
+            fail_step):  # pragma: no cover - compiled
+    """Most likely state path per sequence (log space), its log-probability, status.
+
+    Ties go to the lowest state index.
+    """
+    mu, inv, norm = _emission_tables(means, stds)
+    has_evidence = evidence.shape[0] > 0
+    log_transmat_t = _transpose(log_transmat)
+    for b in prange(x.shape[0]):
+        lp, st, where = _viterbi_sequence(x[b], mu, inv, norm, evidence, has_evidence, b,
+                                          log_startprob, log_transmat_t, paths[b])
+        logprob[b] = lp
+        status[b] = st
+        fail_step[b] = where

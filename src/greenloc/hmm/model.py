@@ -106,8 +106,21 @@ class GaussianHMM:
         return int(self.means_.shape[1])
 
     def check(self) -> None:
-        """Validate the parameters; raise :class:`GreenlocError` saying what is wrong."""
+        """Validate the parameters; raise :class:`GreenlocError` saying what is wrong.
+
+        Parameters set directly (lists, integer or non-contiguous arrays) are first
+        converted to C-contiguous float64 arrays, the layout the kernels expect.
+        """
         self._require_params()
+        for name in ("startprob_", "transmat_", "means_", "stds_"):
+            value = getattr(self, name)
+            if not (isinstance(value, np.ndarray) and value.dtype == np.float64
+                    and value.flags.c_contiguous):
+                try:
+                    value = np.ascontiguousarray(value, dtype=np.float64)
+                except (TypeError, ValueError) as exc:
+                    raise GreenlocError(f"{name} must be a numeric array: {exc}") from None
+                setattr(self, name, value)
         check_params(self.startprob_, self.transmat_, self.means_, self.stds_)
 
     def _require_params(self) -> None:
@@ -134,12 +147,15 @@ class GaussianHMM:
         posteriors : ndarray of shape (T, N) or (B, T, N)
         """
         x, single = self._prepare(X)
-        logb = self._logb(x, evidence)
-        post = np.empty_like(logb)
-        loglik = np.empty(logb.shape[0])
-        status = np.empty(logb.shape[0], dtype=np.int64)
-        _kernels.forward_backward(logb, self.startprob_, self.transmat_, post, loglik, status)
-        self._raise_on_impossible(status)
+        ev = self._evidence(x, evidence)
+        n_batch = x.shape[0]
+        post = np.empty((n_batch, x.shape[1], self.n_states))
+        loglik = np.empty(n_batch)
+        status = np.empty(n_batch, dtype=np.int64)
+        where = np.empty(n_batch, dtype=np.int64)
+        _kernels.forward_backward(x, self.means_, self.stds_, ev, self.startprob_,
+                                  self.transmat_, post, loglik, status, where)
+        self._raise_on_impossible(status, where)
         if single:
             return float(loglik[0]), post[0]
         return loglik, post
@@ -151,26 +167,35 @@ class GaussianHMM:
     def score(self, X: ArrayLike, evidence: ArrayLike | None = None) -> float | FloatArray:
         """Log-likelihood of ``X`` (one float, or one per sequence of a batch)."""
         x, single = self._prepare(X)
-        logb = self._logb(x, evidence)
-        loglik = np.empty(logb.shape[0])
-        status = np.empty(logb.shape[0], dtype=np.int64)
-        _kernels.forward_loglik(logb, self.startprob_, self.transmat_, loglik, status)
-        self._raise_on_impossible(status)
+        ev = self._evidence(x, evidence)
+        n_batch = x.shape[0]
+        loglik = np.empty(n_batch)
+        status = np.empty(n_batch, dtype=np.int64)
+        where = np.empty(n_batch, dtype=np.int64)
+        _kernels.forward_loglik(x, self.means_, self.stds_, ev, self.startprob_, self.transmat_,
+                                loglik, status, where)
+        self._raise_on_impossible(status, where)
         return float(loglik[0]) if single else loglik
 
     def decode(self, X: ArrayLike, evidence: ArrayLike | None = None
                ) -> tuple[float | FloatArray, IntArray]:
-        """Viterbi: log-probability of the best path and the path itself."""
+        """Viterbi: log-probability of the best path and the path itself.
+
+        Between paths of equal probability the one with the lowest state indices wins.
+        """
         x, single = self._prepare(X)
-        logb = self._logb(x, evidence)
-        paths = np.empty(logb.shape[:2], dtype=np.int64)
-        logprob = np.empty(logb.shape[0])
-        status = np.empty(logb.shape[0], dtype=np.int64)
+        ev = self._evidence(x, evidence)
+        n_batch = x.shape[0]
+        paths = np.empty(x.shape[:2], dtype=np.int64)
+        logprob = np.empty(n_batch)
+        status = np.empty(n_batch, dtype=np.int64)
+        where = np.empty(n_batch, dtype=np.int64)
         with np.errstate(divide="ignore"):
             log_start = np.log(self.startprob_)
             log_trans = np.log(self.transmat_)
-        _kernels.viterbi(logb, log_start, log_trans, paths, logprob, status)
-        self._raise_on_impossible(status)
+        _kernels.viterbi(x, self.means_, self.stds_, ev, log_start, log_trans, paths, logprob,
+                         status, where)
+        self._raise_on_impossible(status, where)
         if single:
             return float(logprob[0]), paths[0]
         return logprob, paths
@@ -198,8 +223,10 @@ class GaussianHMM:
         u = gen.random(n_steps)
         for t in range(1, n_steps):
             row = cum[states[t - 1]]
-            states[t] = min(int(np.searchsorted(row, u[t] * row[-1], side="right")),
-                            self.n_states - 1)
+            nxt = int(np.searchsorted(row, u[t] * row[-1], side="right"))
+            if nxt >= self.n_states:  # u * total rounded up to total: last possible state
+                nxt = int(np.flatnonzero(self.transmat_[states[t - 1]] > 0)[-1])
+            states[t] = nxt
         noise = gen.standard_normal((n_steps, self.n_aps))
         X = self.means_[states] + self.stds_[states] * noise
         return X, states
@@ -230,6 +257,8 @@ class GaussianHMM:
         seqs, labs = _as_labelled_list(sequences, states)
         n_aps = seqs[0].shape[1]
         max_label = max((int(lab.max()) for lab in labs if lab.size), default=-1)
+        if max_label < 0:
+            raise GreenlocError("fit() got no labelled step (every label is -1)")
         n = int(n_states) if n_states is not None else max_label + 1
         if n < 1 or max_label >= n:
             raise GreenlocError(
@@ -258,21 +287,36 @@ class GaussianHMM:
         self.check()
         return as_batch(X, self.n_aps)
 
+    def _evidence(self, x: FloatArray, evidence: ArrayLike | None) -> FloatArray:
+        """Checked (B, T, N) evidence, or a zero-size array for none."""
+        if evidence is None:
+            return np.empty((0, 0, 0))
+        return check_evidence(evidence, x.shape[0], x.shape[1], self.n_states)
+
     def _logb(self, x: FloatArray, evidence: ArrayLike | None) -> FloatArray:
-        ev = (np.empty((0, 0, 0)) if evidence is None
-              else check_evidence(evidence, x.shape[0], x.shape[1], self.n_states))
+        ev = self._evidence(x, evidence)
         logb = np.empty((x.shape[0], x.shape[1], self.n_states))
         _kernels.emission_loglik(x, self.means_, self.stds_, ev, logb)
         return logb
 
     @staticmethod
-    def _raise_on_impossible(status: IntArray) -> None:
+    def _raise_on_impossible(status: IntArray, where: IntArray) -> None:
         bad = np.flatnonzero(status != _kernels.STATUS_OK)
-        if bad.size:
-            raise GreenlocError(
-                f"sequence(s) {bad.tolist()[:10]} have zero probability under the model: the "
-                "evidence pins a state that the transitions cannot reach (check oracle labels "
-                "against transmat_ and startprob_)")
+        if not bad.size:
+            return
+        b = int(bad[0])
+        t = int(where[b])
+        if status[b] == _kernels.STATUS_NO_STATE:
+            why = (f"the evidence is -inf for every state at step {t} (an evidence row must "
+                   "leave at least one state possible)")
+        else:
+            why = (f"no state path reaches step {t}: the evidence up to that step pins or "
+                   "allows only states that startprob_/transmat_ zeros make unreachable "
+                   "(check the oracle labels around that step against transmat_ and "
+                   "startprob_)")
+        others = f" (and {bad.size - 1} other sequence(s))" if bad.size > 1 else ""
+        raise GreenlocError(
+            f"sequence {b}{others} has zero probability under the model: {why}")
 
     def __repr__(self) -> str:
         if hasattr(self, "means_"):
@@ -294,7 +338,8 @@ def _as_labelled_list(sequences: ArrayLike | Sequence[ArrayLike],
     if len(seq_list) != len(lab_list):
         raise GreenlocError(
             f"fit() got {len(seq_list)} sequences but {len(lab_list)} label arrays")
-    seqs, labs = [], []
+    seqs: list[FloatArray] = []
+    labs: list[IntArray] = []
     for i, (s, lab) in enumerate(zip(seq_list, lab_list, strict=True)):
         xs = np.asarray(s, dtype=np.float64)
         ls = np.asarray(lab)
