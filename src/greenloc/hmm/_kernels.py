@@ -455,21 +455,39 @@ def _fb_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, startprob, trans
                        post_b, work, work2, work3, beta, beta_new)
 
 
-@njit(cache=True, parallel=True)
-def forward_backward(x, means, stds, evidence, startprob, transmat, post, loglik, status,
-                     fail_step):  # pragma: no cover - compiled
-    """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
-    mu, inv, norm = _emission_tables(means, stds)
+@njit(cache=True)
+def _fb_range(x, mu, inv, norm, evidence, startprob, transmat, post, loglik, status, fail_step,
+              lo, hi):  # pragma: no cover - compiled
+    """Forward-backward on sequences ``lo`` to ``hi`` of the batch."""
     has_evidence = evidence.shape[0] > 0
     transmat_t, log_start, log_transmat, log_transmat_t, dense = _transition_tables(startprob,
                                                                                     transmat)
-    for b in prange(x.shape[0]):
+    for b in range(lo, hi):
         ll, st, where = _fb_sequence(x[b], mu, inv, norm, evidence, has_evidence, b, startprob,
                                      transmat, transmat_t, log_start, log_transmat,
                                      log_transmat_t, dense, post[b])
         loglik[b] = ll
         status[b] = st
         fail_step[b] = where
+
+
+@njit(cache=True, parallel=True)
+def forward_backward(x, means, stds, evidence, startprob, transmat, post, loglik, status,
+                     fail_step):  # pragma: no cover - compiled
+    """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
+    mu, inv, norm = _emission_tables(means, stds)
+    for b in prange(x.shape[0]):
+        _fb_range(x, mu, inv, norm, evidence, startprob, transmat, post, loglik, status,
+                  fail_step, b, b + 1)
+
+
+@njit(cache=True)
+def forward_backward_serial(x, means, stds, evidence, startprob, transmat, post, loglik,
+                            status, fail_step):  # pragma: no cover - compiled
+    """:func:`forward_backward` in the calling thread (small batches)."""
+    mu, inv, norm = _emission_tables(means, stds)
+    _fb_range(x, mu, inv, norm, evidence, startprob, transmat, post, loglik, status,
+              fail_step, 0, x.shape[0])
 
 
 @njit(cache=True)
@@ -505,19 +523,36 @@ def _score_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, startprob, tr
     return ll, STATUS_OK, -1
 
 
-@njit(cache=True, parallel=True)
-def forward_loglik(x, means, stds, evidence, startprob, transmat, loglik, status,
-                   fail_step):  # pragma: no cover - compiled
-    """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
-    mu, inv, norm = _emission_tables(means, stds)
+@njit(cache=True)
+def _score_range(x, mu, inv, norm, evidence, startprob, transmat, loglik, status, fail_step,
+                 lo, hi):  # pragma: no cover - compiled
     has_evidence = evidence.shape[0] > 0
     _, log_start, _, log_transmat_t, dense = _transition_tables(startprob, transmat)
-    for b in prange(x.shape[0]):
+    for b in range(lo, hi):
         ll, st, where = _score_sequence(x[b], mu, inv, norm, evidence, has_evidence, b,
                                         startprob, transmat, log_start, log_transmat_t, dense)
         loglik[b] = ll
         status[b] = st
         fail_step[b] = where
+
+
+@njit(cache=True, parallel=True)
+def forward_loglik(x, means, stds, evidence, startprob, transmat, loglik, status,
+                   fail_step):  # pragma: no cover - compiled
+    """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
+    mu, inv, norm = _emission_tables(means, stds)
+    for b in prange(x.shape[0]):
+        _score_range(x, mu, inv, norm, evidence, startprob, transmat, loglik, status,
+                     fail_step, b, b + 1)
+
+
+@njit(cache=True)
+def forward_loglik_serial(x, means, stds, evidence, startprob, transmat, loglik, status,
+                          fail_step):  # pragma: no cover - compiled
+    """:func:`forward_loglik` in the calling thread (small batches)."""
+    mu, inv, norm = _emission_tables(means, stds)
+    _score_range(x, mu, inv, norm, evidence, startprob, transmat, loglik, status, fail_step,
+                 0, x.shape[0])
 
 
 @njit(cache=True)
@@ -566,6 +601,19 @@ def _viterbi_sequence(x_b, mu, inv, norm, evidence, has_evidence, b, log_startpr
     return best, STATUS_OK, -1
 
 
+@njit(cache=True)
+def _viterbi_range(x, mu, inv, norm, evidence, log_startprob, log_transmat, paths, logprob,
+                   status, fail_step, lo, hi):  # pragma: no cover - compiled
+    has_evidence = evidence.shape[0] > 0
+    log_transmat_t = _transpose(log_transmat)
+    for b in range(lo, hi):
+        lp, st, where = _viterbi_sequence(x[b], mu, inv, norm, evidence, has_evidence, b,
+                                          log_startprob, log_transmat_t, paths[b])
+        logprob[b] = lp
+        status[b] = st
+        fail_step[b] = where
+
+
 @njit(cache=True, parallel=True)
 def viterbi(x, means, stds, evidence, log_startprob, log_transmat, paths, logprob, status,
             fail_step):  # pragma: no cover - compiled
@@ -574,11 +622,63 @@ def viterbi(x, means, stds, evidence, log_startprob, log_transmat, paths, logpro
     Ties go to the lowest state index.
     """
     mu, inv, norm = _emission_tables(means, stds)
-    has_evidence = evidence.shape[0] > 0
-    log_transmat_t = _transpose(log_transmat)
     for b in prange(x.shape[0]):
-        lp, st, where = _viterbi_sequence(x[b], mu, inv, norm, evidence, has_evidence, b,
-                                          log_startprob, log_transmat_t, paths[b])
-        logprob[b] = lp
-        status[b] = st
-        fail_step[b] = where
+        _viterbi_range(x, mu, inv, norm, evidence, log_startprob, log_transmat, paths, logprob,
+                       status, fail_step, b, b + 1)
+
+
+@njit(cache=True)
+def viterbi_serial(x, means, stds, evidence, log_startprob, log_transmat, paths, logprob,
+                   status, fail_step):  # pragma: no cover - compiled
+    """:func:`viterbi` in the calling thread (small batches)."""
+    mu, inv, norm = _emission_tables(means, stds)
+    _viterbi_range(x, mu, inv, norm, evidence, log_startprob, log_transmat, paths, logprob,
+                   status, fail_step, 0, x.shape[0])
+
+
+# A parallel region costs tens of microseconds to start (much more on a loaded machine):
+# below this much work (B T N^2 multiply-adds) a batch runs in the calling thread.
+PARALLEL_MIN_WORK = 2_000_000
+
+
+def use_parallel(n_batch: int, n_steps: int, n_states: int) -> bool:
+    """Whether a batch is worth a parallel region."""
+    return n_batch > 1 and n_batch * n_steps * n_states * n_states >= PARALLEL_MIN_WORK
+
+
+@njit(cache=True)
+def params_valid(startprob, transmat, means, stds, row_tol):  # pragma: no cover - compiled
+    """True when the (already shape-checked) parameters form a valid model.
+
+    The same conditions as ``_validation.check_params``, in one compiled pass; the
+    caller asks ``check_params`` for the message when this says no.
+    """
+    n = startprob.shape[0]
+    total = 0.0
+    for i in range(n):
+        p = startprob[i]
+        if not (p >= 0.0 and p < np.inf):
+            return False
+        total += p
+    if abs(total - 1.0) > row_tol:
+        return False
+    for i in range(n):
+        row = 0.0
+        for j in range(n):
+            p = transmat[i, j]
+            if not (p >= 0.0 and p < np.inf):
+                return False
+            row += p
+        if abs(row - 1.0) > row_tol:
+            return False
+    n_aps = means.shape[1]
+    for k in range(n_aps):
+        nan_col = math.isnan(means[0, k])
+        for j in range(n):
+            mu = means[j, k]
+            if math.isnan(mu) != nan_col or math.isinf(mu):
+                return False
+            sd = stds[j, k]
+            if not (sd > 0.0 and sd < np.inf):
+                return False
+    return True

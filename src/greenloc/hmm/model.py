@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -124,6 +124,9 @@ class GaussianHMM:
         check_params(self.startprob_, self.transmat_, self.means_, self.stds_)
 
     def _require_params(self) -> None:
+        if "stds_" in self.__dict__ and "means_" in self.__dict__ and \
+                "transmat_" in self.__dict__ and "startprob_" in self.__dict__:
+            return
         missing = [a for a in ("startprob_", "transmat_", "means_", "stds_")
                    if not hasattr(self, a)]
         if missing:
@@ -153,8 +156,9 @@ class GaussianHMM:
         loglik = np.empty(n_batch)
         status = np.empty(n_batch, dtype=np.int64)
         where = np.empty(n_batch, dtype=np.int64)
-        _kernels.forward_backward(x, self.means_, self.stds_, ev, self.startprob_,
-                                  self.transmat_, post, loglik, status, where)
+        kernel = self._pick(x, _kernels.forward_backward, _kernels.forward_backward_serial)
+        kernel(x, self.means_, self.stds_, ev, self.startprob_, self.transmat_, post, loglik,
+               status, where)
         self._raise_on_impossible(status, where)
         if single:
             return float(loglik[0]), post[0]
@@ -172,8 +176,9 @@ class GaussianHMM:
         loglik = np.empty(n_batch)
         status = np.empty(n_batch, dtype=np.int64)
         where = np.empty(n_batch, dtype=np.int64)
-        _kernels.forward_loglik(x, self.means_, self.stds_, ev, self.startprob_, self.transmat_,
-                                loglik, status, where)
+        kernel = self._pick(x, _kernels.forward_loglik, _kernels.forward_loglik_serial)
+        kernel(x, self.means_, self.stds_, ev, self.startprob_, self.transmat_, loglik, status,
+               where)
         self._raise_on_impossible(status, where)
         return float(loglik[0]) if single else loglik
 
@@ -193,8 +198,9 @@ class GaussianHMM:
         with np.errstate(divide="ignore"):
             log_start = np.log(self.startprob_)
             log_trans = np.log(self.transmat_)
-        _kernels.viterbi(x, self.means_, self.stds_, ev, log_start, log_trans, paths, logprob,
-                         status, where)
+        kernel = self._pick(x, _kernels.viterbi, _kernels.viterbi_serial)
+        kernel(x, self.means_, self.stds_, ev, log_start, log_trans, paths, logprob, status,
+               where)
         self._raise_on_impossible(status, where)
         if single:
             return float(logprob[0]), paths[0]
@@ -298,6 +304,10 @@ class GaussianHMM:
         logb = np.empty((x.shape[0], x.shape[1], self.n_states))
         _kernels.emission_loglik(x, self.means_, self.stds_, ev, logb)
         return logb
+
+    def _pick(self, x: FloatArray, parallel: Any, serial: Any) -> Any:
+        """The parallel kernel for a batch worth it, else its serial twin."""
+        return parallel if _kernels.use_parallel(x.shape[0], x.shape[1], self.n_states) else serial
 
     @staticmethod
     def _raise_on_impossible(status: IntArray, where: IntArray) -> None:
