@@ -169,7 +169,7 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         if self._done:
             raise GreenlocError("the episode is over (or never started): call reset() first")
         a = int(action)
-        if not self.action_space.contains(a):
+        if a not in (A1, A2):
             raise GreenlocError(f"action must be 0 (A1, enhanced) or 1 (A2, low-power), got {a}")
         play = self.source.play(self._play)
         record = self._process(play, a)
@@ -208,11 +208,14 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         labelled = play.oracle_states != NO_LABEL
         if oracles_on:
             evidence = hard_evidence(play.oracle_states, n_states)
-            both = self._decode(self.reinforced, np.stack([play.rss_dbm, play.rss_dbm]),
-                                np.stack([np.zeros_like(evidence), evidence]))
-            pred_rss, pred_out = both[0], both[1]
-            error_t = (mean_distance_m(self._distances_m, pred_rss, play.oracle_states)
-                       if labelled.any() else self._error_prev)
+            if labelled.any():  # RSS alone and oracle-fused, in one batched call
+                both = self._decode(self.reinforced, np.stack([play.rss_dbm, play.rss_dbm]),
+                                    np.stack([np.zeros_like(evidence), evidence]))
+                pred_rss, pred_out = both[0], both[1]
+                error_t = mean_distance_m(self._distances_m, pred_rss, play.oracle_states)
+            else:  # no oracle saw the person: fusing changes nothing
+                pred_rss = pred_out = self._decode(self.reinforced, play.rss_dbm, None)
+                error_t = self._error_prev
             self.reinforced = self._reestimate(play, evidence)
         else:
             pred_rss = pred_out = self._decode(self.reinforced, play.rss_dbm, None)

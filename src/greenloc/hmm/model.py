@@ -311,9 +311,9 @@ class GaussianHMM:
 
     @staticmethod
     def _raise_on_impossible(status: IntArray, where: IntArray) -> None:
-        bad = np.flatnonzero(status != _kernels.STATUS_OK)
-        if not bad.size:
+        if not status.any():  # STATUS_OK is 0
             return
+        bad = np.flatnonzero(status != _kernels.STATUS_OK)
         b = int(bad[0])
         t = int(where[b])
         if status[b] == _kernels.STATUS_NO_STATE:
