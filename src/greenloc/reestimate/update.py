@@ -144,12 +144,13 @@ def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
     if resp.shape[0] != x.shape[0]:
         raise GreenlocError(f"{resp.shape[0]} labels for {x.shape[0]} RSS steps")
 
-    new = model.copy()
-    new.means_, new.stds_ = _blend_emissions(model.means_, model.stds_, x, resp, cfg)
-    if cfg.update_transitions and transition_labels is not None:
-        new.transmat_ = _blend_transitions(model.transmat_, np.asarray(transition_labels), cfg)
-    new.check()
-    return new
+    means, stds = _blend_emissions(model.means_, model.stds_, x, resp, cfg)
+    transmat = (_blend_transitions(model.transmat_, np.asarray(transition_labels), cfg)
+                if cfg.update_transitions and transition_labels is not None
+                else model.transmat_)
+    return GaussianHMM.from_params(model.startprob_, transmat, means, stds,
+                                   min_std_db=model.min_std_db, smoothing=model.smoothing,
+                                   min_samples=model.min_samples)
 
 
 def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray, resp: FloatArray,
