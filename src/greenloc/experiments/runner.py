@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any, Protocol
 
@@ -103,7 +104,15 @@ def _execute_pool(tasks: Sequence[Task], n: int) -> Iterator[tuple[str, pd.DataF
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
                     key = pending.pop(fut)
-                    yield key, fut.result()
+                    try:
+                        frame = fut.result()
+                    except BrokenProcessPool as exc:
+                        raise GreenlocError(
+                            f"a worker process died while running task {key} ({exc}); finished "
+                            "tasks are saved. From a script, start the study under "
+                            "`if __name__ == '__main__':` (workers are spawned processes), or "
+                            "pass workers=1") from None
+                    yield key, frame
         except BaseException:
             for fut in pending:
                 fut.cancel()
