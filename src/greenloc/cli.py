@@ -46,34 +46,46 @@ def _execution_options(fn: Any) -> Any:
     return fn
 
 
-def _simulation_options(fn: Any) -> Any:
-    opts = [
-        ("--aps", str, "AP counts, comma-separated (default 5,6,7,8)."),
-        ("--cells", str, "Layout sizes in cells (default 10,20,30)."),
-        ("--coverage", str, "Oracle coverages in (0, 1] (default 0.1,...,1.0)."),
-        ("--policies", str, "greedy, epsilon-greedy, softmax, always-on, always-off."),
-        ("--layouts", int, "Independent random layouts per configuration (default 20)."),
-        ("--plays", int, "Plays per run (default 100)."),
-        ("--steps", int, "Steps per play (default 100)."),
-        ("--seed", int, "Study seed (default 0)."),
-        ("--agent", str, "sarsa (default), q-learning or expected-sarsa."),
-        ("--alpha", float, "Learning rate (default 0.4)."),
-        ("--gamma", float, "Discount factor (default 0.9)."),
-        ("--epsilon", float, "Epsilon of epsilon-greedy (default 0.1)."),
-        ("--tau", float, "Softmax temperature (default 1.0)."),
-        ("--oracle-weight", float, "Re-estimation weight of the oracle samples (default 0.7)."),
-        ("--label-mode", str, "hard (oracle labels, default) or soft (fused posterior)."),
-        ("--snr-db", float, "SNR of the Control model's noise (default 3 dB)."),
-        ("--calibration-draws", int, "Calibration draws per cell and AP (default 10)."),
-    ]
+_CONTROLLER_OPTIONS: list[tuple[str, Any, str]] = [
+    ("--policies", str, "greedy, epsilon-greedy, softmax, always-on, always-off."),
+    ("--seed", int, "Study seed (default 0)."),
+    ("--agent", str, "sarsa (default), q-learning or expected-sarsa."),
+    ("--alpha", float, "Learning rate (default 0.4)."),
+    ("--gamma", float, "Discount factor (default 0.9)."),
+    ("--epsilon", float, "Epsilon of epsilon-greedy (default 0.1)."),
+    ("--tau", float, "Softmax temperature (default 1.0)."),
+    ("--oracle-weight", float, "Re-estimation weight of the oracle samples (default 0.7)."),
+]
+"""Options of the controller, shared by simulate and validate (ControllerConfig)."""
+
+
+def _add_options(fn: Any, opts: list[tuple[str, Any, str]]) -> Any:
     for name, kind, text in reversed(opts):
         fn = click.option(name, type=kind, default=None, help=text)(fn)
     return fn
 
 
-_SIM_KEYS = ("aps", "cells", "coverage", "policies", "layouts", "plays", "steps", "seed", "agent",
-             "alpha", "gamma", "epsilon", "tau", "oracle_weight", "label_mode", "snr_db",
-             "calibration_draws")
+def _keys(cls: type) -> tuple[str, ...]:
+    """The config keys of a study: its dataclass fields."""
+    from dataclasses import fields
+
+    return tuple(f.name for f in fields(cls))
+
+
+def _simulation_options(fn: Any) -> Any:
+    opts = [
+        ("--aps", str, "AP counts, comma-separated (default 5,6,7,8)."),
+        ("--cells", str, "Layout sizes in cells (default 10,20,30)."),
+        ("--coverage", str, "Oracle coverages in (0, 1] (default 0.1,...,1.0)."),
+        ("--layouts", int, "Independent random layouts per configuration (default 20)."),
+        ("--plays", int, "Plays per run (default 100)."),
+        ("--steps", int, "Steps per play (default 100)."),
+        *_CONTROLLER_OPTIONS,
+        ("--label-mode", str, "hard (oracle labels, default) or soft (fused posterior)."),
+        ("--snr-db", float, "SNR of the Control model's noise (default 3 dB)."),
+        ("--calibration-draws", int, "Calibration draws per cell and AP (default 10)."),
+    ]
+    return _add_options(fn, opts)
 
 
 def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | None,
@@ -81,8 +93,8 @@ def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | N
     """Defaults, then the config file (top level or its [simulation] table), then options."""
     from greenloc.experiments.config import SimulationConfig, build_config
 
-    return build_config(SimulationConfig, file_values, {k: options.get(k) for k in _SIM_KEYS},
-                        config_file)
+    overrides = {k: options.get(k) for k in _keys(SimulationConfig) if k in options}
+    return build_config(SimulationConfig, file_values, overrides, config_file)
 
 
 def _run_simulation(out: Path, config: Any, workers: int | None, dask_scheduler: str | None,
@@ -155,12 +167,6 @@ def _sphere_or_none(path: Path | None) -> Path | None:
     return sphere_root(path)
 
 
-_VAL_KEYS = ("scenario", "runs", "train_count", "train_sequences", "test_sequences",
-             "play_seconds", "window_seconds", "policies", "seed", "agent", "alpha", "gamma",
-             "epsilon", "tau", "oracle_weight", "label_mode", "min_mass",
-             "emission_pseudocounts", "pir_model", "pir_hit_prob", "trust_cameras")
-
-
 def _validation_config(file_values: dict[str, Any] | None, config_file: Path | None,
                        options: dict[str, Any]) -> Any:
     """Defaults, then the scenario's sequences, then the config file, then options."""
@@ -169,7 +175,7 @@ def _validation_config(file_values: dict[str, Any] | None, config_file: Path | N
     from greenloc.experiments.config import ValidationConfig, build_config
     from greenloc.experiments.validation import SCENARIOS
 
-    overrides = {k: options.get(k) for k in _VAL_KEYS}
+    overrides = {k: options.get(k) for k in _keys(ValidationConfig) if k in options}
     if overrides.get("trust_cameras") is False:
         overrides["trust_cameras"] = None  # flag not given: keep the file's value
     config = build_config(ValidationConfig, file_values, overrides, config_file)
@@ -256,14 +262,7 @@ def _validation_options(fn: Any) -> Any:
         ("--test-sequences", str, "Test sequences, comma-separated (default: all the others)."),
         ("--play-seconds", float, "Play length in seconds (default 60)."),
         ("--window-seconds", float, "Window length in seconds (default 1)."),
-        ("--policies", str, "greedy, epsilon-greedy, softmax, always-on, always-off."),
-        ("--seed", int, "Study seed (default 0)."),
-        ("--agent", str, "sarsa (default), q-learning or expected-sarsa."),
-        ("--alpha", float, "Learning rate (default 0.4)."),
-        ("--gamma", float, "Discount factor (default 0.9)."),
-        ("--epsilon", float, "Epsilon of epsilon-greedy (default 0.1)."),
-        ("--tau", float, "Softmax temperature (default 1.0)."),
-        ("--oracle-weight", float, "Re-estimation weight of the oracle samples (default 0.7)."),
+        *_CONTROLLER_OPTIONS,
         ("--label-mode", str, "soft (fused posterior with PIR, default) or hard (cameras)."),
         ("--min-mass", float, "Responsibility a (room, AP) pair needs to be updated."),
         ("--emission-pseudocounts", float, "Readings the old Gaussian is worth in an update."),
@@ -271,8 +270,7 @@ def _validation_options(fn: Any) -> Any:
                              "symmetric or none."),
         ("--pir-hit-prob", float, "Hit probability of the symmetric PIR model (default 0.8)."),
     ]
-    for name, kind, text in reversed(opts):
-        fn = click.option(name, type=kind, default=None, help=text)(fn)
+    fn = _add_options(fn, opts)
     fn = click.option("--trust-cameras", is_flag=True, default=False,
                       help="Use the camera files as they are (no audit remap).")(fn)
     return fn

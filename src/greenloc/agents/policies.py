@@ -58,7 +58,7 @@ def _maximisers(q: FloatArray) -> NDArray[np.intp]:
     return np.flatnonzero(q == q.max())
 
 
-def _check_real(name: str, value: object) -> float:
+def check_real(name: str, value: object) -> float:
     """A finite real number (bools rejected), as a float."""
     if isinstance(value, bool) or not isinstance(value, Real):
         raise GreenlocError(f"{name} must be a real number, got {value!r}")
@@ -149,7 +149,7 @@ class EpsilonGreedy(Policy):
     name: ClassVar[str] = "epsilon-greedy"
 
     def __post_init__(self) -> None:
-        eps = _check_real("epsilon", self.epsilon)
+        eps = check_real("epsilon", self.epsilon)
         if not 0.0 <= eps <= 1.0:
             raise GreenlocError(f"epsilon must be in [0, 1], got {self.epsilon!r}")
         object.__setattr__(self, "epsilon", eps)
@@ -196,7 +196,7 @@ class Softmax(Policy):
     name: ClassVar[str] = "softmax"
 
     def __post_init__(self) -> None:
-        tau = _check_real("tau", self.tau)
+        tau = check_real("tau", self.tau)
         if not tau > 0.0:
             raise GreenlocError(f"tau must be > 0, got {self.tau!r}")
         object.__setattr__(self, "tau", tau)

@@ -18,16 +18,14 @@ environment themselves: the caller runs the loop and hands them transitions.
 
 from __future__ import annotations
 
-import math
 import operator
-from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from greenloc.agents.policies import Greedy, Policy, make_policy
+from greenloc.agents.policies import Greedy, Policy, check_real, make_policy
 from greenloc.errors import GreenlocError
 
 FloatArray = NDArray[np.float64]
@@ -61,15 +59,6 @@ def _check_space(name: str, space: object) -> int:
             f"Discrete(n={int(space.n)}, start={int(space.start)}); pass Discrete({int(space.n)})"
         )
     return int(space.n)
-
-
-def _check_real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise GreenlocError(f"{name} must be a real number, got {value!r}")
-    result = float(value)
-    if not math.isfinite(result):
-        raise GreenlocError(f"{name} must be finite, got {value!r}")
-    return result
 
 
 def _check_index(name: str, value: object, n: int) -> int:
@@ -145,10 +134,10 @@ class TabularAgent:
             )
         self.policy = policy
 
-        alpha_f = _check_real("alpha", alpha)
+        alpha_f = check_real("alpha", alpha)
         if not 0.0 < alpha_f <= 1.0:
             raise GreenlocError(f"alpha must be in (0, 1], got {alpha!r}")
-        gamma_f = _check_real("gamma", gamma)
+        gamma_f = check_real("gamma", gamma)
         if not 0.0 <= gamma_f <= 1.0:
             raise GreenlocError(f"gamma must be in [0, 1], got {gamma!r}")
         self.alpha = alpha_f
@@ -209,7 +198,7 @@ class TabularAgent:
         """
         s = _check_index("observation", observation, self.n_observations)
         a = _check_index("action", action, self.n_actions)
-        r = _check_real("reward", reward)
+        r = check_real("reward", reward)
         s_next = _check_index("next_observation", next_observation, self.n_observations)
         a_next = (None if next_action is None
                   else _check_index("next_action", next_action, self.n_actions))

@@ -17,20 +17,10 @@ LABEL_MODES = ("hard", "soft")
 
 
 @dataclass(frozen=True)
-class SimulationConfig:
-    """The simulation study (paper section 4): the grid, the run length, the method.
+class ControllerConfig:
+    """The controller and the re-estimation weight: the part both studies share."""
 
-    Every field is a key of the TOML config file and a command-line option of
-    ``greenloc simulate`` (``aps`` is ``--aps 5,6,7,8`` and so on).
-    """
-
-    aps: tuple[int, ...] = (5, 6, 7, 8)
-    cells: tuple[int, ...] = (10, 20, 30)
-    coverage: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
     policies: tuple[str, ...] = ("greedy", "epsilon-greedy", "softmax")
-    layouts: int = 20
-    plays: int = 100
-    steps: int = 100
     seed: int = 0
     agent: str = "sarsa"
     alpha: float = 0.4
@@ -39,26 +29,16 @@ class SimulationConfig:
     tau: float = 1.0
     oracle_weight: float = 0.7
     label_mode: str = "hard"
-    snr_db: float = 3.0
-    calibration_draws: int = 10
 
     def __post_init__(self) -> None:
-        _check_positive_ints("aps", self.aps)
-        _check_positive_ints("cells", self.cells)
-        if not self.coverage:
-            raise GreenlocError("coverage needs at least one value")
-        bad = [c for c in self.coverage if not 0.0 < c <= 1.0]
-        if bad:
-            raise GreenlocError(f"coverage values must be in (0, 1], got {bad}")
         if not self.policies:
             raise GreenlocError("policies needs at least one value")
         unknown = [p for p in self.policies if p not in POLICIES]
         if unknown:
             raise GreenlocError(
                 f"unknown policies {unknown}; choose from {', '.join(POLICIES)}")
-        for name in ("layouts", "plays", "steps", "calibration_draws"):
-            if getattr(self, name) < 1:
-                raise GreenlocError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if len(set(self.policies)) != len(self.policies):
+            raise GreenlocError(f"policies lists a policy twice: {list(self.policies)}")
         if self.seed < 0:
             raise GreenlocError(f"seed must be >= 0, got {self.seed}")
         if self.agent not in AGENTS:
@@ -73,8 +53,39 @@ class SimulationConfig:
             raise GreenlocError(f"tau must be positive, got {self.tau}")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (lists for the axes), as written to TOML."""
+        """Plain dict (lists for the tuples), as written to TOML."""
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class SimulationConfig(ControllerConfig):
+    """The simulation study (paper section 4): the grid, the run length, the method.
+
+    Every field is a key of the TOML config file and a command-line option of
+    ``greenloc simulate`` (``aps`` is ``--aps 5,6,7,8`` and so on).
+    """
+
+    aps: tuple[int, ...] = (5, 6, 7, 8)
+    cells: tuple[int, ...] = (10, 20, 30)
+    coverage: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    layouts: int = 20
+    plays: int = 100
+    steps: int = 100
+    snr_db: float = 3.0
+    calibration_draws: int = 10
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_positive_ints("aps", self.aps)
+        _check_positive_ints("cells", self.cells)
+        if not self.coverage:
+            raise GreenlocError("coverage needs at least one value")
+        bad = [c for c in self.coverage if not 0.0 < c <= 1.0]
+        if bad:
+            raise GreenlocError(f"coverage values must be in (0, 1], got {bad}")
+        for name in ("layouts", "plays", "steps", "calibration_draws"):
+            if getattr(self, name) < 1:
+                raise GreenlocError(f"{name} must be >= 1, got {getattr(self, name)}")
 
 
 def _check_positive_ints(name: str, values: tuple[int, ...]) -> None:
@@ -178,7 +189,7 @@ PIR_MODELS = ("train", "symmetric", "none")
 
 
 @dataclass(frozen=True)
-class ValidationConfig:
+class ValidationConfig(ControllerConfig):
     """The SPHERE validation (paper section 5): the protocol and the method.
 
     Every field is a key of the ``[validation]`` table of the TOML config file and a
@@ -193,14 +204,6 @@ class ValidationConfig:
     test_sequences: tuple[str, ...] = ()
     play_seconds: float = 60.0
     window_seconds: float = 1.0
-    policies: tuple[str, ...] = ("greedy", "epsilon-greedy", "softmax")
-    seed: int = 0
-    agent: str = "sarsa"
-    alpha: float = 0.4
-    gamma: float = 0.9
-    epsilon: float = 0.1
-    tau: float = 1.0
-    oracle_weight: float = 0.7
     label_mode: str = "soft"
     min_mass: float = 1.0
     emission_pseudocounts: float = 300.0
@@ -212,6 +215,7 @@ class ValidationConfig:
     smoothing: float = 1.0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.scenario or not all(ch.isalnum() or ch in "-_" for ch in self.scenario):
             raise GreenlocError(
                 f"scenario must be a non-empty name of letters, digits, '-' or '_', "
@@ -234,20 +238,6 @@ class ValidationConfig:
             raise GreenlocError(
                 f"play_seconds ({self.play_seconds}) must be at least one window "
                 f"({self.window_seconds} s)")
-        if not self.policies:
-            raise GreenlocError("policies needs at least one value")
-        unknown = [p for p in self.policies if p not in POLICIES]
-        if unknown:
-            raise GreenlocError(
-                f"unknown policies {unknown}; choose from {', '.join(POLICIES)}")
-        if len(set(self.policies)) != len(self.policies):
-            raise GreenlocError(f"policies lists a policy twice: {list(self.policies)}")
-        if self.seed < 0:
-            raise GreenlocError(f"seed must be >= 0, got {self.seed}")
-        if self.agent not in AGENTS:
-            raise GreenlocError(f"agent must be one of {', '.join(AGENTS)}, got {self.agent!r}")
-        if self.label_mode not in LABEL_MODES:
-            raise GreenlocError(f"label_mode must be 'hard' or 'soft', got {self.label_mode!r}")
         if self.pir_model not in PIR_MODELS:
             raise GreenlocError(
                 f"pir_model must be one of {', '.join(PIR_MODELS)}, got {self.pir_model!r}")
@@ -264,18 +254,9 @@ class ValidationConfig:
             raise GreenlocError(f"min_std_db must be positive, got {self.min_std_db}")
         if not self.smoothing >= 0:
             raise GreenlocError(f"smoothing must be >= 0, got {self.smoothing}")
-        _check_unit("alpha", self.alpha, open_low=True)
-        _check_unit("gamma", self.gamma)
-        _check_unit("epsilon", self.epsilon)
-        _check_unit("oracle_weight", self.oracle_weight)
-        if not self.tau > 0:
-            raise GreenlocError(f"tau must be positive, got {self.tau}")
 
     @property
     def play_windows(self) -> int:
         """Windows per play (``play_seconds / window_seconds``, rounded)."""
         return max(1, round(self.play_seconds / self.window_seconds))
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain dict (lists for the sequences and policies), as written to TOML."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
