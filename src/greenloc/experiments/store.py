@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from greenloc.atomic import write_text, write_with
+from greenloc.atomic import TEMP_SUFFIX, write_text, write_with
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import read_toml, to_toml
 
@@ -36,7 +36,13 @@ class ResultStore:
         self.root.mkdir(parents=True, exist_ok=True)
         self.config = config
         self._claim(config)
-        (self.root / PARTS_DIR).mkdir(exist_ok=True)
+        parts = self.root / PARTS_DIR
+        parts.mkdir(exist_ok=True)
+        # a process killed while writing leaves its temporary file behind: drop it (the
+        # task it belonged to is not done and runs again)
+        for folder in (self.root, parts):
+            for stale in folder.glob(f".*{TEMP_SUFFIX}"):
+                stale.unlink(missing_ok=True)
 
     def _claim(self, config: dict[str, Any]) -> None:
         path = self.root / CONFIG_NAME
