@@ -173,6 +173,8 @@ def test_reproduce_skips_sphere_without_data(tmp_path: Path,
     notes = [ln for ln in result.output.splitlines() if ln.startswith("sphere: skipped")]
     assert len(notes) == 1 and "--sphere PATH" in notes[0]
     assert not (out / "sphere").exists()
+    index = (out / "report.md").read_text()
+    assert "(simulation/report.md)" in index and "not run" in index
 
 
 def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
@@ -191,3 +193,5 @@ def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
     assert (out / "sphere" / "scenario-B" / "parts" / "B-run0001.parquet").is_file()
     table1 = pd.read_csv(out / "sphere" / "table1.csv")
     assert set(table1["scenario"]) == {"A", "B"}
+    index = (out / "report.md").read_text()
+    assert "(simulation/report.md)" in index and "(sphere/report.md)" in index

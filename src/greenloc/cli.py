@@ -144,16 +144,26 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
     config = _simulation_config(_table(config_file, "simulation"), config_file, {})
     root = _sphere_or_none(sphere)
     base = _validation_config(_table(config_file, "validation"), config_file, {})
-    _run_simulation(out / "simulation", config, workers, dask_scheduler, not no_progress)
-    if root is None:
-        click.echo(f"sphere: skipped, no SPHERE data found (pass --sphere PATH or set "
-                   f"{ENV_VAR}=PATH to include the validation on real data)")
-        return
-    from greenloc.experiments.validation import scenario_config
+    from greenloc.plots.index import write_index_report
 
-    configs = [scenario_config(name, base) for name in ("A", "B")]
-    _run_validation_study(root, out / "sphere", configs, workers, dask_scheduler,
-                          not no_progress)
+    sim_report = _run_simulation(out / "simulation", config, workers, dask_scheduler,
+                                 not no_progress)
+    studies: list[tuple[str, Path | None, str]] = [
+        ("Simulation study (paper section 4, Figs 2-10)", sim_report, "")]
+    if root is None:
+        skip = (f"No SPHERE data found: pass --sphere PATH or set {ENV_VAR}=PATH to include "
+                "the validation on real data.")
+        click.echo(f"sphere: skipped. {skip}")
+        studies.append(("SPHERE validation (paper section 5)", None, skip))
+    else:
+        from greenloc.experiments.validation import scenario_config
+
+        configs = [scenario_config(name, base) for name in ("A", "B")]
+        sphere_report = _run_validation_study(root, out / "sphere", configs, workers,
+                                              dask_scheduler, not no_progress)
+        studies.append(("SPHERE validation (paper section 5, Tables 1-2, Figs 14-19), "
+                        "scenarios A and B", sphere_report, ""))
+    click.echo(f"report: {write_index_report(out, studies)}")
 
 
 # ----------------------------------------------------------------------------- SPHERE
