@@ -248,6 +248,9 @@ def test_write_simulation_report(records: pd.DataFrame, tmp_path: Path) -> None:
     assert "| Greedy |" in text and "| Softmax |" in text
     assert "4.00 (1.00)" in text  # Control mean (std)
     assert "agrees" in text or "differs" in text
+    end = records[records["play"] >= records["play"].max() - 9]
+    gap = end["err_control_m"].mean() - end["err_underlying_m"].mean()
+    assert f"= {gap:.2f} m on average" in text  # the room for improvement, from the data
     figs = out / "figures"
     for stem in ("fig02_error_vs_coverage_greedy", "fig04_error_vs_coverage_softmax",
                  "fig05_dependence_greedy", "fig06_error_vs_play_greedy",

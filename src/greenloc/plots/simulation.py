@@ -584,6 +584,23 @@ def figure_stem(kind: str, policy: str, suffix: str = "") -> str:
     return f"fig{number:02d}_{stem}" if number is not None else stem
 
 
+def _room_for_improvement(frame: pd.DataFrame, last_plays: int) -> str:
+    """Why our improvements in metres differ from the paper's: the Control-Underlying gap."""
+    end = frame[frame["play"] >= frame["play"].max() - last_plays + 1]
+    control = float(end["err_control_m"].mean())
+    underlying = float(end["err_underlying_m"].mean())
+    return (
+        "**Why the improvements in metres differ.** An improvement is bounded by the gap "
+        f"between Control and Underlying, here {control:.2f} m - {underlying:.2f} m = "
+        f"{control - underlying:.2f} m on average. The Control model follows the authors' "
+        "recipe (MATLAB `awgn(x, 3, 'measured')` on the calibration RSS in dBm), whose noise "
+        "power is the mean square of the dBm values over 10^0.3: a noise std of about 0.71 "
+        "|RSS|, some 45-50 dB at -65 dBm (docs/simulation.md). The paper's figures are not "
+        "available to compare the gap, but an improvement of 0.5-1.5 m implies a Control "
+        "much closer to Underlying than this recipe gives; the order of the policies "
+        "(Greedy < epsilon-Greedy < Softmax) is the comparable part.\n")
+
+
 def write_simulation_report(records: pd.DataFrame, out_dir: str | Path,
                             config: Mapping[str, Any] | None = None, *,
                             last_plays: int = 10, band: Band = "std",
@@ -664,6 +681,7 @@ def write_simulation_report(records: pd.DataFrame, out_dir: str | Path,
         + ". The accepted intervals are greenloc's reading of these qualitative claims "
         "(see docs/reports.md).\n",
         comparison_markdown(comparison),
+        _room_for_improvement(frame, last_plays),
         "## Summary by policy and coverage\n",
         "Pooled over the AP/cell configurations (each layout run counts once). Each cell: "
         "mean (std) over layout runs; errors in metres.\n",
