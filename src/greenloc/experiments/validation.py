@@ -12,8 +12,7 @@ scoring only. See ``docs/validation.md``.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,11 +230,6 @@ def reestimation_config(config: ValidationConfig) -> ReestimationConfig:
 def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
                        ) -> pd.DataFrame:
     """Every policy of ``config`` on run ``run``: the per-play records."""
-    with _one_numba_thread():
-        return _run(data, config, run)
-
-
-def _run(data: ValidationData, config: ValidationConfig, run: int) -> pd.DataFrame:
     stream, train_names = make_stream(data, config, run)
     baselines: dict[int, tuple[float, float]] = {}
     reest = reestimation_config(config)
@@ -277,22 +271,6 @@ class ValidationTask:
 
     def __call__(self) -> pd.DataFrame:
         return run_validation_run(self.data, self.config, self.run)
-
-
-@contextmanager
-def _one_numba_thread() -> Iterator[None]:
-    """Run the engine's kernels on one thread: a play is a batch of one or two
-    sequences, far too small for numba's thread pool, whose start-up per call costs
-    more than the work (and much more on a busy machine). Tasks run in parallel
-    processes instead."""
-    import numba
-
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(before)
 
 
 def validation_tasks(config: ValidationConfig, data: ValidationData) -> list[ValidationTask]:
