@@ -120,6 +120,17 @@ def test_min_std_floor_and_smoothing_zero() -> None:
     assert model.startprob_[0] == pytest.approx(1.0, abs=1e-11)
 
 
+def test_fit_smoothing_argument() -> None:
+    X = np.array([[-50.0], [-50.2], [-60.0], [-60.0], [-60.0]])
+    lab = np.array([0, 0, 1, 1, 1])
+    model = GaussianHMM(smoothing=5.0).fit(X, lab, smoothing=1.0)
+    # counts [[1, 1], [0, 2]] plus one pseudo-count per move
+    np.testing.assert_allclose(model.transmat_, [[0.5, 0.5], [0.25, 0.75]], rtol=1e-14)
+    assert model.smoothing == 1.0
+    with pytest.raises(GreenlocError, match="smoothing must be >= 0"):
+        GaussianHMM().fit(X, lab, smoothing=-1.0)
+
+
 def test_ap_never_heard_gets_a_nan_column(big_sample) -> None:  # type: ignore[no-untyped-def]
     seqs, labs = big_sample
     seqs, labs = seqs[:200], labs[:200]

@@ -239,8 +239,8 @@ class GaussianHMM:
 
     # ----------------------------------------------------------------- fitting
     def fit(self, sequences: ArrayLike | Sequence[ArrayLike],
-            states: ArrayLike | Sequence[ArrayLike], n_states: int | None = None
-            ) -> GaussianHMM:
+            states: ArrayLike | Sequence[ArrayLike], n_states: int | None = None, *,
+            smoothing: float | None = None) -> GaussianHMM:
         """Supervised maximum-likelihood fit from labelled sequences.
 
         Parameters
@@ -252,6 +252,9 @@ class GaussianHMM:
             and a break in the chain for transitions).
         n_states : int, optional
             Number of states; default: the largest label + 1.
+        smoothing : float, optional
+            Additive pseudo-count per transition for this fit; it replaces the
+            estimator's ``smoothing`` (kept afterwards, as a set parameter).
 
         Emissions: per state and AP, the mean and standard deviation (floored at
         ``min_std_db``) of the labelled readings; a pair with fewer than
@@ -260,6 +263,10 @@ class GaussianHMM:
         labelled steps plus ``smoothing``, rows normalised. Start: label counts of
         the first labelled step of each sequence plus ``smoothing``.
         """
+        if smoothing is not None:
+            if not smoothing >= 0:
+                raise GreenlocError(f"smoothing must be >= 0, got {smoothing!r}")
+            self.smoothing = float(smoothing)
         seqs, labs = _as_labelled_list(sequences, states)
         n_aps = seqs[0].shape[1]
         max_label = max((int(lab.max()) for lab in labs if lab.size), default=-1)
