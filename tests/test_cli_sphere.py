@@ -195,3 +195,57 @@ def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
     assert set(table1["scenario"]) == {"A", "B"}
     index = (out / "report.md").read_text()
     assert "(simulation/report.md)" in index and "(sphere/report.md)" in index
+
+
+def test_localise_own_recordings(sphere: Path, tmp_path: Path) -> None:
+    from greenloc.datasets import load_house
+
+    seqs = sphere / "train"
+    out = tmp_path / "loc"
+    args = ["localise", "--train", str(seqs / "00001"), "--train", str(seqs / "00002"),
+            "--recording", str(seqs / "00006"), "--recording", str(seqs / "00007"),
+            "--out", str(out), "--play-seconds", "120", "--seed", "3"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    locations = pd.read_csv(out / "locations.csv", keep_default_na=False,
+                            dtype={"recording": str})
+    plays = pd.read_csv(out / "plays.csv", dtype={"recording": str})
+    assert list(locations["recording"].unique()) == ["00006", "00007"]
+    assert list(plays["recording"].unique()) == ["00006", "00007"]
+    assert set(locations["mode"]) <= {"S1", "S2"} and set(plays["mode"]) <= {"S1", "S2"}
+    assert set(locations["location"]) <= set(ROOMS)
+    assert locations.groupby("play").size().max() == 120
+    assert "[localise]" in (out / "config.toml").read_text()
+    # the per-window output is the system output the per-play records score
+    house = load_house()
+    labelled = locations[locations["true_location"] != ""]
+    dist = house.distances_m(labelled["location"].map(house.index).to_numpy(),
+                             labelled["true_location"].map(house.index).to_numpy())
+    per_play = pd.Series(dist, index=labelled["play"].to_numpy()).groupby(level=0).mean()
+    scored = plays.set_index("play")["err_reinforced_m"].dropna()
+    pd.testing.assert_series_equal(per_play.loc[scored.index], scored, check_names=False,
+                                   atol=1e-9)
+    accuracy = (labelled["location"] == labelled["true_location"]).mean()
+    assert accuracy > 0.6
+    again = CliRunner().invoke(main, [*args[:-4], "--out", str(tmp_path / "again"),
+                                      "--play-seconds", "120", "--seed", "3"])
+    assert again.exit_code == 0, again.output
+    assert (tmp_path / "again" / "locations.csv").read_text() == \
+        (out / "locations.csv").read_text()
+
+
+def test_localise_bad_input_exits_2(sphere: Path, tmp_path: Path) -> None:
+    seqs = sphere / "train"
+    missing = CliRunner().invoke(main, ["localise", "--train", str(tmp_path / "nope"),
+                                        "--recording", str(seqs / "00006"),
+                                        "--out", str(tmp_path / "o")])
+    assert missing.exit_code == 2 and "nope" in missing.output
+    twice = CliRunner().invoke(main, ["localise", "--train", str(seqs / "00001"),
+                                      "--recording", str(seqs / "00006"),
+                                      "--recording", str(seqs / "00006"),
+                                      "--out", str(tmp_path / "o")])
+    assert twice.exit_code == 2 and "distinct names" in twice.output
+    policy = CliRunner().invoke(main, ["localise", "--train", str(seqs / "00001"),
+                                       "--recording", str(seqs / "00006"), "--policy", "lazy",
+                                       "--out", str(tmp_path / "o")])
+    assert policy.exit_code == 2 and "unknown policy" in policy.output

@@ -308,6 +308,62 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
     _run_validation_study(root, out, [config], workers, dask_scheduler, not no_progress)
 
 
+@main.command()
+@click.option("--train", "train_dirs", type=click.Path(path_type=Path), multiple=True,
+              required=True, help="A labelled recording folder to train on (repeatable).")
+@click.option("--recording", "recording_dirs", type=click.Path(path_type=Path), multiple=True,
+              required=True, help="A recording folder to localise (repeatable; in order).")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="Output folder.")
+@click.option("--policy", default="epsilon-greedy", show_default=True,
+              help="greedy, epsilon-greedy, softmax, always-on or always-off.")
+@click.option("--config", "config_file", type=click.Path(path_type=Path), default=None,
+              help="TOML file with a [validation] table (the method's parameters).")
+@click.option("--play-seconds", type=float, default=None, help="Play length (default 60 s).")
+@click.option("--window-seconds", type=float, default=None, help="Window length (default 1 s).")
+@click.option("--seed", type=int, default=None, help="Seed of the controller (default 0).")
+@click.option("--label-mode", default=None, help="soft (default) or hard.")
+@click.option("--oracle-weight", type=float, default=None, help="Re-estimation weight (0.7).")
+@click.option("--trust-cameras", is_flag=True, default=False,
+              help="Use the camera files as they are (no audit remap).")
+def localise(train_dirs: tuple[Path, ...], recording_dirs: tuple[Path, ...], out: Path,
+             policy: str, config_file: Path | None, **options: Any) -> None:
+    """Localise your own recordings (SPHERE layout) with the adaptive localiser.
+
+    The --train recordings (with location_0.csv labels) fit the model; each
+    --recording is then localised window by window, the controller switching the
+    cameras on when it pays. Writes OUT/locations.csv (one row per window),
+    OUT/plays.csv (one row per play) and OUT/config.toml.
+    """
+    from dataclasses import replace
+
+    from greenloc.atomic import write_csv, write_text
+    from greenloc.experiments.adaptive import POLICIES
+    from greenloc.experiments.config import ValidationConfig, build_config, to_toml
+    from greenloc.experiments.localise import load_recordings
+    from greenloc.experiments.localise import localise as run_localiser
+
+    if policy not in POLICIES:
+        raise GreenlocError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
+    if not options["trust_cameras"]:
+        options["trust_cameras"] = None
+    config = build_config(ValidationConfig, _table(config_file, "validation"), options,
+                          config_file)
+    config = replace(config, policies=(policy,))
+    train = load_recordings(train_dirs, config, labelled=True)
+    recordings = load_recordings(recording_dirs, config, labelled=False)
+    start = time.perf_counter()
+    locations, plays = run_localiser(train, recordings, config, policy)
+    saved = {"localise": {**config.to_dict(), "train": [str(p) for p in train_dirs],
+                          "recordings": [str(p) for p in recording_dirs]}}
+    write_text(out / "config.toml", to_toml(saved))
+    write_csv(out / "plays.csv", plays)
+    write_csv(out / "locations.csv", locations)
+    on = float(plays["oracles_on"].mean())
+    click.echo(f"localise: {len(locations)} windows in {len(plays)} plays "
+               f"({time.perf_counter() - start:.1f} s), cameras on in {on:.0%} of the plays "
+               f"-> {out / 'locations.csv'}")
+
+
 @main.command("sphere-audit")
 @click.argument("path", type=click.Path(path_type=Path), required=False)
 @click.option("--window-seconds", type=float, default=1.0, show_default=True,

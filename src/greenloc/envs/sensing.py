@@ -97,6 +97,9 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         Shared store of the Underlying and Control errors per play index. Their
         inference does not depend on the controller, so runs over the same plays
         (other policies, other coverages) can share it.
+    keep_predictions : bool, default False
+        Keep the system's location per step of every play in ``predictions`` (one
+        array per play since the last reset): the localiser's output stream.
     **sim_options
         Keyword arguments of :func:`greenloc.sim.make_source` when ``source`` is
         None (``n_cells``, ``n_aps``, ``coverage``, ``n_steps``, ``seed``).
@@ -114,7 +117,7 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
                  label_mode: LabelMode = "hard",
                  reestimation: ReestimationConfig | None = None, decoder: Decoder = "map",
                  baseline_cache: MutableMapping[int, tuple[float, float]] | None = None,
-                 **sim_options: Any) -> None:
+                 keep_predictions: bool = False, **sim_options: Any) -> None:
         if source is None:
             from greenloc.sim import make_source
 
@@ -140,6 +143,8 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
             {} if baseline_cache is None else baseline_cache)
         self.observation_space = spaces.Discrete(2)
         self.action_space = spaces.Discrete(2)
+        self.keep_predictions = keep_predictions
+        self.predictions: list[NDArray[np.int64]] = []
         self._distances_m = distance_matrix_m(np.asarray(source.state_coords_m, dtype=np.float64))
         self.reinforced: GaussianHMM = source.control.copy()
         self._state = S1
@@ -161,6 +166,7 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         self._play = 0
         self._error_prev = math.inf
         self._done = False
+        self.predictions = []
         return np.int64(self._state), {"mode": MODE_NAMES[self._state]}
 
     def step(self, action: np.int64 | int
@@ -220,6 +226,8 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
         else:
             pred_rss = pred_out = self._decode(self.reinforced, play.rss_dbm, None)
             error_t = self._error_prev
+        if self.keep_predictions:
+            self.predictions.append(pred_out)
         err_u, err_c = self._baselines(play)
         b = boost(error_t, self._error_prev)
         r = base_reward(state, action)
