@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pandas as pd
@@ -26,24 +25,6 @@ GOOD = {
 }
 
 
-def _real_sphere() -> Path | None:
-    env = os.environ.get("GREENLOC_SPHERE")
-    root = Path(__file__).resolve().parents[1]
-    for c in ([Path(env)] if env else []) + [root.parent / "shared" / "sphere"]:
-        if (c / "metadata" / "rooms.json").is_file():
-            return c
-    return None
-
-
-@pytest.fixture
-def sphere() -> Path:
-    path = _real_sphere()
-    if path is None:
-        pytest.skip("real SPHERE data not found: set GREENLOC_SPHERE or place it at "
-                    "<project root>/../shared/sphere")
-    return path
-
-
 def _write(root: Path, overrides: dict[str, str | None]) -> Path:
     seq = root / "train" / "00001"
     seq.mkdir(parents=True)
@@ -58,9 +39,9 @@ def _write(root: Path, overrides: dict[str, str | None]) -> Path:
     return seq
 
 
-def test_validate_small_run_writes_every_output(sphere: Path, tmp_path: Path) -> None:
+def test_validate_small_run_writes_every_output(sphere_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "val"
-    args = ["validate", "--sphere", str(sphere), "--out", str(out), "--scenario", "B",
+    args = ["validate", "--sphere", str(sphere_dir), "--out", str(out), "--scenario", "B",
             "--runs", "2", "--policies", "greedy,softmax", "--workers", "1", "--no-progress"]
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
@@ -86,12 +67,12 @@ def test_validate_small_run_writes_every_output(sphere: Path, tmp_path: Path) ->
     pd.testing.assert_frame_equal(records, pd.read_parquet(out / "records.parquet"))
 
 
-def test_validate_config_file_and_bad_options(sphere: Path, tmp_path: Path) -> None:
+def test_validate_config_file_and_bad_options(sphere_dir: Path, tmp_path: Path) -> None:
     cfg = tmp_path / "v.toml"
     cfg.write_text('[validation]\nruns = 1\npolicies = ["greedy"]\ntrain_sequences = '
                    '["00001", "00002"]\ntest_sequences = ["00004"]\nplay_seconds = 120\n')
     out = tmp_path / "v"
-    result = CliRunner().invoke(main, ["validate", "--sphere", str(sphere), "--out", str(out),
+    result = CliRunner().invoke(main, ["validate", "--sphere", str(sphere_dir), "--out", str(out),
                                        "--config", str(cfg), "--no-progress", "--workers", "1"])
     assert result.exit_code == 0, result.output
     records = pd.read_parquet(out / "records.parquet")
@@ -105,15 +86,15 @@ def test_validate_config_file_and_bad_options(sphere: Path, tmp_path: Path) -> N
         (["--runs", "0"], "runs must be >= 1"),
         (["--train-sequences", "00001", "--test-sequences", "00001"], "both training and test"),
     ):
-        res = CliRunner().invoke(main, ["validate", "--sphere", str(sphere), "--out",
+        res = CliRunner().invoke(main, ["validate", "--sphere", str(sphere_dir), "--out",
                                         str(tmp_path / "bad"), "--no-progress", *bad])
         assert res.exit_code == 2, (bad, res.output)
         assert words in res.output and "Traceback" not in res.output
         assert len(res.output.strip().splitlines()) == 1, res.output
 
 
-def test_sphere_audit_prints_the_swap(sphere: Path) -> None:
-    result = CliRunner().invoke(main, ["sphere-audit", str(sphere)])
+def test_sphere_audit_prints_the_swap(sphere_dir: Path) -> None:
+    result = CliRunner().invoke(main, ["sphere-audit", str(sphere_dir)])
     assert result.exit_code == 0, result.output
     out = result.output
     for seq in ("00007", "00008"):
@@ -177,14 +158,14 @@ def test_reproduce_skips_sphere_without_data(tmp_path: Path,
     assert "(simulation/report.md)" in index and "not run" in index
 
 
-def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
+def test_reproduce_runs_both_scenarios(sphere_dir: Path, tmp_path: Path) -> None:
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("[simulation]\naps = [5]\ncells = [10]\ncoverage = [1.0]\npolicies = "
                    '["greedy"]\nlayouts = 1\nplays = 3\nsteps = 10\n\n[validation]\nruns = 2\n'
                    'policies = ["greedy"]\n')
     out = tmp_path / "all"
     result = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--config", str(cfg),
-                                       "--sphere", str(sphere), "--workers", "1",
+                                       "--sphere", str(sphere_dir), "--workers", "1",
                                        "--no-progress"])
     assert result.exit_code == 0, result.output
     records = pd.read_parquet(out / "sphere" / "records.parquet")
@@ -197,10 +178,10 @@ def test_reproduce_runs_both_scenarios(sphere: Path, tmp_path: Path) -> None:
     assert "(simulation/report.md)" in index and "(sphere/report.md)" in index
 
 
-def test_localise_own_recordings(sphere: Path, tmp_path: Path) -> None:
+def test_localise_own_recordings(sphere_dir: Path, tmp_path: Path) -> None:
     from greenloc.datasets import load_house
 
-    seqs = sphere / "train"
+    seqs = sphere_dir / "train"
     out = tmp_path / "loc"
     args = ["localise", "--train", str(seqs / "00001"), "--train", str(seqs / "00002"),
             "--recording", str(seqs / "00006"), "--recording", str(seqs / "00007"),
@@ -234,8 +215,8 @@ def test_localise_own_recordings(sphere: Path, tmp_path: Path) -> None:
         (out / "locations.csv").read_text()
 
 
-def test_localise_bad_input_exits_2(sphere: Path, tmp_path: Path) -> None:
-    seqs = sphere / "train"
+def test_localise_bad_input_exits_2(sphere_dir: Path, tmp_path: Path) -> None:
+    seqs = sphere_dir / "train"
     missing = CliRunner().invoke(main, ["localise", "--train", str(tmp_path / "nope"),
                                         "--recording", str(seqs / "00006"),
                                         "--out", str(tmp_path / "o")])

@@ -4,7 +4,6 @@ into tmp_path, and the real SPHERE data when it is available."""
 from __future__ import annotations
 
 import json
-import os
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -91,35 +90,6 @@ def make_sequence(tmp_path: Path) -> SequenceMaker:
         return write_sphere(tmp_path / "sphere", name=name, files=files, metadata=metadata)
 
     return make
-
-
-def project_root() -> Path:
-    """The folder holding pyproject.toml, found from this file's location."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        if (parent / "pyproject.toml").is_file():
-            return parent
-    raise RuntimeError("pyproject.toml not found above the tests")
-
-
-def real_sphere_dir() -> Path | None:
-    """The real SPHERE data: $GREENLOC_SPHERE, else <project root>/../shared/sphere."""
-    env = os.environ.get("GREENLOC_SPHERE")
-    candidates = [Path(env)] if env else []
-    candidates.append(project_root().parent / "shared" / "sphere")
-    for c in candidates:
-        if (c / "metadata" / "rooms.json").is_file():
-            return c
-    return None
-
-
-@pytest.fixture(scope="session")
-def sphere_dir() -> Path:
-    path = real_sphere_dir()
-    if path is None:
-        pytest.skip("real SPHERE data not found: set GREENLOC_SPHERE or place it at "
-                    "<project root>/../shared/sphere")
-    return path
 
 
 @pytest.fixture(scope="session")

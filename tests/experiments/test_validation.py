@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -36,22 +35,9 @@ from greenloc.hmm import GaussianHMM
 from greenloc.observations import NO_LABEL
 
 
-def _real_sphere() -> Path | None:
-    env = os.environ.get("GREENLOC_SPHERE")
-    root = Path(__file__).resolve().parents[2]
-    for c in ([Path(env)] if env else []) + [root.parent / "shared" / "sphere"]:
-        if (c / "metadata" / "rooms.json").is_file():
-            return c
-    return None
-
-
 @pytest.fixture(scope="module")
-def data() -> ValidationData:
-    path = _real_sphere()
-    if path is None:
-        pytest.skip("real SPHERE data not found: set GREENLOC_SPHERE or place it at "
-                    "<project root>/../shared/sphere")
-    return load_validation_data(path)
+def data(sphere_dir: Path) -> ValidationData:
+    return load_validation_data(sphere_dir)
 
 
 def _toy_model(n_states: int = 3, n_aps: int = 2) -> GaussianHMM:
