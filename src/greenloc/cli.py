@@ -88,6 +88,12 @@ def _simulation_options(fn: Any) -> Any:
     return _add_options(fn, opts)
 
 
+def _read_section(config_file: Path | None, section: str) -> dict[str, Any] | None:
+    from greenloc.experiments.config import read_section
+
+    return read_section(config_file, section)
+
+
 def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | None,
                        options: dict[str, Any]) -> Any:
     """Defaults, then the config file (top level or its [simulation] table), then options."""
@@ -121,7 +127,7 @@ def _run_simulation(out: Path, config: Any, workers: int | None, dask_scheduler:
 def simulate(out: Path, config_file: Path | None, workers: int | None,
              dask_scheduler: str | None, no_progress: bool, **options: Any) -> None:
     """Run the simulation study (paper section 4): records, summary, figures, report."""
-    config = _simulation_config(_table(config_file, "simulation"), config_file, options)
+    config = _simulation_config(_read_section(config_file, "simulation"), config_file, options)
     _run_simulation(out, config, workers, dask_scheduler, not no_progress)
 
 
@@ -141,9 +147,9 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
     The simulation study goes to OUT/simulation; with SPHERE data (--sphere or
     $GREENLOC_SPHERE) the validation's scenarios A and B go to OUT/sphere.
     """
-    config = _simulation_config(_table(config_file, "simulation"), config_file, {})
+    config = _simulation_config(_read_section(config_file, "simulation"), config_file, {})
     root = _sphere_or_none(sphere)
-    base = _validation_config(_table(config_file, "validation"), config_file, {})
+    base = _validation_config(_read_section(config_file, "validation"), config_file, {})
     from greenloc.plots.index import write_index_report
 
     sim_report = _run_simulation(out / "simulation", config, workers, dask_scheduler,
@@ -194,20 +200,6 @@ def _validation_config(file_values: dict[str, Any] | None, config_file: Path | N
     if preset and not given & {"train_sequences", "test_sequences"}:
         config = replace(config, **preset)
     return config
-
-
-def _table(config_file: Path | None, section: str) -> dict[str, Any] | None:
-    """The [section] table of a config file; its top level if it has no tables at all."""
-    from greenloc.experiments.config import read_toml
-
-    if config_file is None:
-        return None
-    raw = read_toml(config_file)
-    if isinstance(raw.get(section), dict):
-        return dict(raw[section])
-    if any(isinstance(raw.get(k), dict) for k in ("simulation", "validation")):
-        return None
-    return raw
 
 
 def _run_validation_study(root: Path, out: Path, configs: list[Any], workers: int | None,
@@ -303,7 +295,7 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
 
     if options.get("train_count") is not None and options.get("train_sequences"):
         raise GreenlocError("pass either --train-count or --train-sequences, not both")
-    config = _validation_config(_table(config_file, "validation"), config_file, options)
+    config = _validation_config(_read_section(config_file, "validation"), config_file, options)
     root = sphere_root(sphere)
     _run_validation_study(root, out, [config], workers, dask_scheduler, not no_progress)
 
@@ -346,7 +338,7 @@ def localise(train_dirs: tuple[Path, ...], recording_dirs: tuple[Path, ...], out
         raise GreenlocError(f"unknown policy {policy!r}; choose one of {', '.join(POLICIES)}")
     if not options["trust_cameras"]:
         options["trust_cameras"] = None
-    config = build_config(ValidationConfig, _table(config_file, "validation"), options,
+    config = build_config(ValidationConfig, _read_section(config_file, "validation"), options,
                           config_file)
     config = replace(config, policies=(policy,))
     train = load_recordings(train_dirs, config, labelled=True)

@@ -160,13 +160,24 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise GreenlocError(f"{p}: not valid TOML ({exc})") from None
 
 
+STUDY_SECTIONS = ("simulation", "validation")
+"""The tables a config file may hold, one per study."""
+
+
 def read_section(config_file: str | Path | None, section: str) -> dict[str, Any] | None:
-    """The ``[section]`` table of a TOML config file, or its top level if it has none."""
+    """The ``[section]`` table of a TOML config file.
+
+    A file with no study table at all is read as that one table (its top level);
+    a file with other studies' tables but not this one gives None (defaults).
+    """
     if config_file is None:
         return None
     raw = read_toml(config_file)
-    table = raw.get(section)
-    return table if isinstance(table, dict) else raw
+    if isinstance(raw.get(section), dict):
+        return dict(raw[section])
+    if any(isinstance(raw.get(k), dict) for k in STUDY_SECTIONS):
+        return None
+    return raw
 
 
 def build_config(cls: type, file_values: dict[str, Any] | None, overrides: dict[str, Any],
