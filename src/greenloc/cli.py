@@ -262,8 +262,10 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
     _check_execution(workers, dask_scheduler)
     check_output_dir(out)
     from greenloc.experiments.validation import (
+        LEAVE_ONE_OUT,
+        SEQUENTIAL,
+        balanced_config,
         check_config_on_data,
-        leave_one_out_config,
         load_study,
         scenario_config,
     )
@@ -273,8 +275,9 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
     # the SPHERE study is loaded and checked before the simulation writes anything
     loaded = None if root is None else load_study(root, configs)
     if loaded is not None:
-        configs.append(leave_one_out_config(base, len(loaded.data.sequences)))
-        check_config_on_data(loaded.data, configs[-1])
+        for name in (LEAVE_ONE_OUT, SEQUENTIAL):
+            configs.append(balanced_config(name, base, len(loaded.data.sequences)))
+            check_config_on_data(loaded.data, configs[-1])
     sim_report = _run_simulation(out / "simulation", config, workers, dask_scheduler,
                                  not no_progress)
     studies: list[tuple[str, Path | None, str]] = [
@@ -290,15 +293,17 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
                                               compare_methods=("paper",))
         studies.append((
             "SPHERE validation (paper section 5, Tables 1-2, Figs 14-19), scenarios A and B, "
-            "and L, leave one recording out", sphere_report,
-            _leave_one_out_note(configs[-1].runs, len(loaded.data.sequences))))
+            "L, leave one recording out, and S, recordings streamed in sequence", sphere_report,
+            _balanced_note(configs[-2].runs, configs[-1].runs, len(loaded.data.sequences))))
     click.echo(f"report: {write_index_report(out, studies)}")
 
 
-def _leave_one_out_note(runs: int, n_recordings: int) -> str:
-    times = runs // n_recordings
-    return (f"Scenario L: {runs} runs, each of the {n_recordings} recordings the test stream "
-            + ("once." if times == 1 else f"{times} times."))
+def _balanced_note(runs_l: int, runs_s: int, n_recordings: int) -> str:
+    times = runs_l // n_recordings
+    return (f"Scenario L: {runs_l} runs, each of the {n_recordings} recordings the test stream "
+            + ("once." if times == 1 else f"{times} times.")
+            + f" Scenario S: {runs_s} runs, chains of two and three recordings, each recording "
+            f"in each place of a chain {runs_s // n_recordings} times.")
 
 
 # ----------------------------------------------------------------------------- SPHERE
@@ -348,10 +353,12 @@ def _validation_options(fn: Any) -> Any:
     _V = ValidationConfig
     opts: list[tuple[str, Any, str]] = [
         ("--scenario", str, "Scenario name; A (3 random training sequences), B (train "
-                            "00001-00003, test 00006-00008) and L (leave one recording "
-                            "out: run r tests recording r, every other one trains; the "
-                            "default runs rounded up to a multiple of the recordings, "
-                            "other --runs must be one) set their sequences "
+                            "00001-00003, test 00006-00008), L (leave one recording "
+                            "out: run r tests recording r, every other one trains) and S "
+                            "(chains of two and three recordings streamed one after "
+                            "another, every other one trains; L and S: the default runs "
+                            "rounded up to a multiple of the recordings, other --runs must "
+                            "be one) set their sequences "
                             f"(default {_default(_V, 'scenario')})."),
         ("--runs", int, f"Independent runs (default {_default(_V, 'runs')})."),
         ("--train-count", int, "Training sequences drawn at random per run "
@@ -396,7 +403,7 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
              dask_scheduler: str | None, no_progress: bool, **options: Any) -> None:
     """Validate on the SPHERE data (paper section 5): records, Tables 1-2, figures, report."""
     from greenloc.datasets import sphere_root
-    from greenloc.experiments.validation import LEAVE_ONE_OUT, load_leave_one_out_study
+    from greenloc.experiments.validation import BALANCED, load_balanced_study
 
     if options.get("train_count") is not None and options.get("train_sequences"):
         raise GreenlocError("pass either --train-count or --train-sequences, not both")
@@ -407,9 +414,10 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
     root = sphere_root(sphere)
     loaded = None
     runs_chosen = options.get("runs") is not None or "runs" in (file_values or {})
-    if config.scenario == LEAVE_ONE_OUT and not runs_chosen:
-        # each recording the test stream equally often: the default runs rounded up
-        config, loaded = load_leave_one_out_study(root, config)
+    if config.scenario in BALANCED and not runs_chosen:
+        # each recording the test stream (or in each place) equally often: the default
+        # runs rounded up
+        config, loaded = load_balanced_study(root, config)
     _run_validation_study(root, out, [config], workers, dask_scheduler, not no_progress,
                           loaded)
 

@@ -106,6 +106,22 @@ ACCURACY_COLUMNS: tuple[Column, ...] = (
 )
 """Room accuracy per play, for every model (the share of ``n_labelled`` windows right)."""
 
+ROOM_KINDS: tuple[str, ...] = ("camera", "weak", "uncovered")
+"""What covers a room: a camera (a hard oracle), only weak sensors (PIRs), nothing."""
+_KIND_TITLES = {"camera": "rooms a camera covers", "weak": "rooms only a weak sensor (a PIR) "
+                "covers", "uncovered": "rooms no oracle covers"}
+ROOM_KIND_COLUMNS: tuple[Column, ...] = tuple(
+    c for kind in ROOM_KINDS for c in (
+        _col(f"n_labelled_{kind}", "int64", "",
+             f"Labelled windows of the play whose true room is one of the {_KIND_TITLES[kind]}."),
+        *(_col(f"{acc}_{kind}", "float64", "", f"{what} on the {_KIND_TITLES[kind]} (NaN "
+               "without such a window).")
+          for acc, what in (("acc_control", "Room accuracy of Control"),
+                            ("acc_reinforced", "Room accuracy of the system's output"),
+                            ("acc_reinforced_rss",
+                             "Room accuracy of the re-estimated model on RSS alone")))))
+"""Room accuracy per play by what covers the true room (:data:`ROOM_KINDS`)."""
+
 PEER_NAMES: tuple[str, ...] = ("nearest", "knn", "forest")
 """The per-window peers scored beside the models: the nearest-receiver rule (the
 strongest AP's room), k nearest neighbours and a random forest on the window's RSS."""
@@ -123,6 +139,8 @@ PEER_COLUMNS: tuple[Column, ...] = tuple(
 STREAM_COLUMNS: tuple[Column, ...] = (
     _col("fraction", "float64", "", "Share of the stream's windows processed after the play."),
     _col("sequence", "object", "", "Recording the play comes from."),
+    _col("position", "int64", "", "Place of that recording in the stream (0: the first "
+                                  "recording streamed, 1: the next, ...)."),
     _col("n_windows", "int64", "", "Windows in the play."),
     _col("n_labelled", "int64", "", "Windows of the play with a ground-truth label."),
 )
@@ -192,7 +210,7 @@ VALIDATION = RecordSchema(
     "validation",
     (*VALIDATION_KEYS, *PLAY_COLUMNS, *STREAM_COLUMNS,
      _col("train_sequences", "object", "", "Training recordings of the run, comma-separated."),
-     *ACCURACY_COLUMNS, *PEER_COLUMNS),
+     *ACCURACY_COLUMNS, *ROOM_KIND_COLUMNS, *PEER_COLUMNS),
     sort_by=("scenario", "run", "policy", "play"))
 """Records of the SPHERE validation."""
 

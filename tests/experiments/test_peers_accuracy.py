@@ -106,10 +106,10 @@ def test_leave_one_out_runs_weight_every_recording_evenly(data: ValidationData) 
     from dataclasses import replace
 
     from greenloc.errors import GreenlocError
-    from greenloc.experiments.validation import check_config_on_data, leave_one_out_config
+    from greenloc.experiments.validation import balanced_config, check_config_on_data
 
     n = len(data.names)
-    cfg = leave_one_out_config(ValidationConfig(runs=2 * n + 1), n)
+    cfg = balanced_config(LEAVE_ONE_OUT, ValidationConfig(runs=2 * n + 1), n)
     assert cfg.scenario == LEAVE_ONE_OUT and cfg.runs == 3 * n
     tested = [split_for_run(data.names, cfg, r)[1][0] for r in range(cfg.runs)]
     assert all(tested.count(name) == 3 for name in data.names)
@@ -122,9 +122,9 @@ def test_leave_one_out_runs_weight_every_recording_evenly(data: ValidationData) 
 
 
 def test_leave_one_out_on_its_default_runs_rounds_them_up(sphere_dir: Path) -> None:
-    from greenloc.experiments.validation import load_leave_one_out_study, scenario_config
+    from greenloc.experiments.validation import load_balanced_study, scenario_config
 
     n = len(load_validation_data(sphere_dir).names)
-    cfg, loaded = load_leave_one_out_study(sphere_dir, scenario_config(LEAVE_ONE_OUT))
+    cfg, loaded = load_balanced_study(sphere_dir, scenario_config(LEAVE_ONE_OUT))
     assert cfg.runs % n == 0 and 0 <= cfg.runs - ValidationConfig().runs < n
     assert loaded.data.names == load_validation_data(sphere_dir).names

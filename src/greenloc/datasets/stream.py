@@ -115,6 +115,8 @@ class PlayInfo:
     stop: int
     fraction: float
     """Share of the stream's windows processed once this play is done, in (0, 1]."""
+    position: int = 0
+    """Place of the play's sequence in the stream (0: the first sequence)."""
 
 
 class SequenceStream:
@@ -164,7 +166,7 @@ class SequenceStream:
         total = sum(s.n_windows for s in self.sequences)
         done = np.cumsum([b - a for _, a, b in spans])
         self._spans = spans
-        self.infos = tuple(PlayInfo(self.sequences[i].name, a, b, float(d / total))
+        self.infos = tuple(PlayInfo(self.sequences[i].name, a, b, float(d / total), i)
                            for (i, a, b), d in zip(spans, done, strict=True))
         self._cache: dict[int, Play] = {}
 

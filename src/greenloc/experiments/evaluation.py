@@ -25,7 +25,7 @@ from greenloc.geometry import distance_matrix_m, mean_distance_m
 from greenloc.hmm import GaussianHMM
 from greenloc.localiser import AdaptiveLocaliser, Decoder
 from greenloc.observations import NO_LABEL, Play, PlaySource
-from greenloc.records import PLAY_COLUMNS
+from greenloc.records import PLAY_COLUMNS, ROOM_KINDS
 
 FloatArray = NDArray[np.float64]
 
@@ -35,6 +35,8 @@ ACCURACY_COLUMNS = {"control": "acc_control", "underlying": "acc_underlying"}
 """The room-accuracy column of each reference model (records that score accuracy)."""
 SYSTEM_ACCURACY = ("acc_reinforced", "acc_reinforced_rss")
 """The room-accuracy columns of the system's output and of its model on RSS alone."""
+_PREDICTION = {"acc_reinforced": "predicted", "acc_reinforced_rss": "predicted_rss"}
+"""The step info each system accuracy column scores."""
 
 Predictor = Callable[[FloatArray], NDArray[np.int64]]
 """A per-window peer: a play's RSS (T, M) -> a location per window (T,)."""
@@ -51,6 +53,36 @@ def room_accuracy(predicted: NDArray[np.int64], truth: NDArray[np.int64]) -> flo
     labelled = truth != NO_LABEL
     n = int(labelled.sum())
     return math.nan if n == 0 else float((predicted[labelled] == truth[labelled]).sum() / n)
+
+
+def room_kinds(locations: Sequence[str], hard_rooms: Sequence[str],
+               weak_rooms: Sequence[str]) -> NDArray[np.int64]:
+    """What covers each location, as an index into :data:`~greenloc.records.ROOM_KINDS`:
+    0 a camera (a hard oracle), 1 only weak sensors, 2 nothing."""
+    hard, weak = set(hard_rooms), set(weak_rooms)
+    unknown = sorted((hard | weak) - set(locations))
+    if unknown:
+        raise GreenlocError(f"oracles cover unknown location(s) {unknown}")
+    return np.array([0 if loc in hard else 1 if loc in weak else 2 for loc in locations],
+                    dtype=np.int64)
+
+
+def accuracy_by_kind(predicted: NDArray[np.int64], truth: NDArray[np.int64],
+                     kinds: NDArray[np.int64], column: str) -> dict[str, float]:
+    """``column``'s room accuracy on the steps whose true room is of each kind
+    (``<column>_<kind>``, NaN without such a step)."""
+    kind_of_step = np.where(truth != NO_LABEL, kinds[np.maximum(truth, 0)], -1)
+    return {f"{column}_{kind}": room_accuracy(predicted, np.where(kind_of_step == k, truth,
+                                                                  NO_LABEL))
+            for k, kind in enumerate(ROOM_KINDS)}
+
+
+def labelled_by_kind(truth: NDArray[np.int64], kinds: NDArray[np.int64]) -> dict[str, int]:
+    """Labelled steps whose true room is of each kind (``n_labelled_<kind>``)."""
+    labelled = truth[truth != NO_LABEL]
+    counts = np.bincount(kinds[labelled], minlength=len(ROOM_KINDS))
+    return {f"n_labelled_{kind}": int(counts[k]) for k, kind in enumerate(ROOM_KINDS)}
+
 
 EnergyOfRun = Callable[[Sequence[Mapping[str, Any]]], Mapping[str, FloatArray]]
 """Energy columns (one array per column, one value per play) of a run's infos."""
@@ -76,23 +108,29 @@ class ReferenceErrors:
     accuracy : bool
         Whether the records score room accuracy too: then :func:`score_episode`
         adds the system's accuracy columns (:data:`SYSTEM_ACCURACY`).
+    room_kinds : ndarray (N,) or None
+        What covers each location (:func:`room_kinds`): with it, the records score
+        room accuracy by kind too (Control here, the system in :func:`score_episode`).
     """
 
     errors_m: dict[str, FloatArray]
     accuracy: bool = False
+    room_kinds: NDArray[np.int64] | None = None
 
     @classmethod
     def compute(cls, source: PlaySource,
                 models: Mapping[str, GaussianHMM | Sequence[GaussianHMM] | None],
                 n_plays: int, *, decoder: Decoder = "map", accuracy: bool = False,
-                peers: Mapping[str, Predictor] | None = None) -> ReferenceErrors:
+                peers: Mapping[str, Predictor] | None = None,
+                room_kinds: NDArray[np.int64] | None = None) -> ReferenceErrors:
         """Decode plays ``0 .. n_plays - 1`` of ``source`` with each reference model.
 
         ``models`` maps ``"control"`` and ``"underlying"`` to a model, to one model
         per play (a reference fitted on each play's own recording), or to None where
         it is not known. ``accuracy`` adds the room-accuracy columns; ``peers`` maps a
         peer's name to its per-window predictor, scored on the same plays (both its
-        columns, :func:`peer_columns`).
+        columns, :func:`peer_columns`). ``room_kinds`` (with ``accuracy``) adds the
+        room accuracy by kind of room (:data:`~greenloc.records.ROOM_KIND_COLUMNS`).
         """
         unknown = sorted(set(models) - set(REFERENCE_COLUMNS))
         if unknown:
@@ -122,6 +160,12 @@ class ReferenceErrors:
                 errors[ACCURACY_COLUMNS[name]] = np.array([
                     room_accuracy(pred, p.true_states)
                     for pred, p in zip(predicted, plays, strict=True)])
+            if accuracy and room_kinds is not None and name == "control":
+                by_kind = [{**labelled_by_kind(p.true_states, room_kinds),
+                            **accuracy_by_kind(pred, p.true_states, room_kinds, "acc_control")}
+                           for pred, p in zip(predicted, plays, strict=True)]
+                errors.update({key: np.array([row[key] for row in by_kind])
+                               for key in by_kind[0]})
         if peers:
             distances = distance_matrix_m(source.state_coords_m)
             for name, predict in peers.items():
@@ -131,7 +175,7 @@ class ReferenceErrors:
                                             for pred, p in zip(predicted, plays, strict=True)])
                 errors[acc_col] = np.array([room_accuracy(pred, p.true_states)
                                             for pred, p in zip(predicted, plays, strict=True)])
-        return cls(errors, accuracy)
+        return cls(errors, accuracy, room_kinds if accuracy else None)
 
     @property
     def n_plays(self) -> int:
@@ -161,7 +205,7 @@ def stream_columns(stream: SequenceStream, index: int) -> dict[str, Any]:
     """Where play ``index`` of a recorded stream comes from (the stream columns of a
     record, :data:`greenloc.records.STREAM_COLUMNS`)."""
     info = stream.infos[index]
-    return {"fraction": info.fraction, "sequence": info.sequence,
+    return {"fraction": info.fraction, "sequence": info.sequence, "position": info.position,
             "n_windows": info.stop - info.start, "n_labelled": n_labelled(stream.play(index))}
 
 
@@ -185,6 +229,10 @@ def score_episode(infos: Sequence[Mapping[str, Any]], source: PlaySource,
         if references is not None and references.accuracy:
             row["acc_reinforced"] = room_accuracy(np.asarray(info["predicted"]), truth)
             row["acc_reinforced_rss"] = room_accuracy(np.asarray(info["predicted_rss"]), truth)
+        if references is not None and references.room_kinds is not None:
+            for column in SYSTEM_ACCURACY:
+                row.update(accuracy_by_kind(np.asarray(info[_PREDICTION[column]]), truth,
+                                            references.room_kinds, column))
         if references is not None:
             row.update(references.of_play(int(info["play"])))
         else:

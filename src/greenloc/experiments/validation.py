@@ -42,7 +42,12 @@ from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
 from greenloc.experiments.adaptive import play_records
 from greenloc.experiments.config import ValidationConfig, check_record_count
-from greenloc.experiments.evaluation import ReferenceErrors, energy_of_run, stream_columns
+from greenloc.experiments.evaluation import (
+    ReferenceErrors,
+    energy_of_run,
+    room_kinds,
+    stream_columns,
+)
 from greenloc.experiments.peers import Peers, fit_peers
 from greenloc.experiments.runner import run_tasks
 from greenloc.experiments.store import ResultStore, input_fingerprint
@@ -64,16 +69,26 @@ number, in name order), every other recording trains. Its runs must be a multipl
 the recordings, so that each is the test stream equally often
 (:func:`check_config_on_data`)."""
 
+SEQUENTIAL = "S"
+"""The sequential scenario: run r streams a chain of two or three recordings one after
+another (:func:`sequential_chains`), every other recording trains; what is learned on
+one recording is carried into the next. Its runs must be a multiple of the
+recordings, so that each is in each place of the chains equally often."""
+
 SCENARIOS: dict[str, dict[str, tuple[str, ...]]] = {
     "A": {},
     "B": {"train_sequences": ("00001", "00002", "00003"),
           "test_sequences": ("00006", "00007", "00008")},
     LEAVE_ONE_OUT: {},
+    SEQUENTIAL: {},
 }
 """The studies: A, the paper's protocol (3 random training sequences, the others
 as the test stream); B, a changed environment (train with the Kitchen, Lounge and
 Upstairs APs, test where the Lounge AP is gone and a Study AP is new); L, leave one
-recording out (:data:`LEAVE_ONE_OUT`)."""
+recording out (:data:`LEAVE_ONE_OUT`); S, chains of recordings streamed in sequence
+(:data:`SEQUENTIAL`)."""
+BALANCED = (LEAVE_ONE_OUT, SEQUENTIAL)
+"""The scenarios whose runs must be a multiple of the recordings."""
 
 # --------------------------------------------------------------------------- data
 
@@ -172,7 +187,9 @@ def split_for_run(names: Sequence[str], config: ValidationConfig,
     """Training sequences and the test stream's order of run ``run``.
 
     Leave-one-out (scenario ``L``): run ``r`` tests the ``r``-th recording (modulo
-    their number, in name order) and trains on all the others.
+    their number, in name order) and trains on all the others. Sequential (scenario
+    ``S``): run ``r`` streams chain ``r`` of :func:`sequential_chains` (modulo their
+    number) and trains on all the others.
     Given ``train_sequences`` are used as they are; otherwise ``train_count``
     sequences are drawn at random (from those not listed as test sequences). The
     test sequences (given, or all the others) are put in a random order. Both draws
@@ -180,6 +197,10 @@ def split_for_run(names: Sequence[str], config: ValidationConfig,
     """
     seed = (config.seed, run)
     names = list(names)
+    if config.scenario == SEQUENTIAL:
+        chains = sequential_chains(names)
+        chain = list(chains[run % len(chains)])
+        return [n for n in sorted(names) if n not in chain], chain
     if config.scenario == LEAVE_ONE_OUT:
         if len(names) < 2:
             raise GreenlocError("leave-one-out needs at least two labelled recordings")
@@ -206,6 +227,28 @@ def split_for_run(names: Sequence[str], config: ValidationConfig,
         raise GreenlocError("no test sequence left: every sequence is a training sequence")
     order = child_rng(seed, PLAYS_STREAM).permutation(len(test))
     return train, [test[i] for i in order]
+
+
+def sequential_chains(names: Sequence[str]) -> list[tuple[str, ...]]:
+    """The test streams of scenario S over ``names``, in run order.
+
+    With the ``n`` recordings in name order, a chain of length ``k`` and stride ``d``
+    starting at ``i`` streams recordings ``i, i + d, ..., i + (k - 1) d`` (modulo
+    ``n``). The chains are every stride of length 2 (``d = 1 .. n - 1``: every ordered
+    pair once), then every stride of length 3 that repeats no recording, each stride
+    with its ``n`` starts in a row: any ``n`` consecutive runs put each recording in
+    each place of their chains once. On 8 recordings: 56 chains of two and 48 of
+    three, 104 runs, each recording first, second (and third) equally often.
+    """
+    ordered = sorted(names)
+    n = len(ordered)
+    if n < 3:
+        raise GreenlocError(f"scenario {SEQUENTIAL} needs at least three labelled recordings "
+                            f"(two streamed, one to train on), got {n}")
+    designs = [(2, d) for d in range(1, n)] + \
+              [(3, d) for d in range(1, n) if (2 * d) % n != 0 and n >= 4]
+    return [tuple(ordered[(i + j * d) % n] for j in range(k))
+            for k, d in designs for i in range(n)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -275,14 +318,18 @@ def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
     stream = setup.stream
     localiser = AdaptiveLocaliser(setup.control, stream.state_coords_m,
                                   method=config.update_method())
+    oracles = sphere_oracles()
+    kinds = room_kinds(data.locations, [o.covers[0] for o in oracles if o.is_hard],
+                       [c for o in oracles if not o.is_hard for c in o.covers])
     references = ReferenceErrors.compute(
         stream, {"control": setup.control, "underlying": setup.underlying_per_play()},
         stream.n_plays, accuracy=True,
-        peers=setup.peers.predictors() if setup.peers is not None else None)
+        peers=setup.peers.predictors() if setup.peers is not None else None,
+        room_kinds=kinds)
     keys = {"scenario": config.scenario, "run": run,
             "train_sequences": ",".join(setup.train_names)}
     where = [stream_columns(stream, i) for i in range(stream.n_plays)]
-    energy = energy_of_run(deployment_energy_model(sphere_oracles(), SPHERE_N_APS))
+    energy = energy_of_run(deployment_energy_model(oracles, SPHERE_N_APS))
     seed = (config.seed, run)
     rows = []
     by_policy: dict[str, list[dict[str, Any]]] = {}
@@ -344,7 +391,7 @@ def check_config_on_data(data: ValidationData, config: ValidationConfig) -> None
     records than :data:`~greenloc.experiments.config.MAX_RECORDS` (runs x policies x
     the plays of the longest possible test stream)."""
     split_for_run(data.names, config, 0)
-    check_even_leave_one_out(config, len(data.names))
+    check_even_runs(config, len(data.names))
     candidates = data.by_name(config.test_sequences) if config.test_sequences else [
         s for s in data.sequences if s.name not in config.train_sequences]
     plays = sum(len(cut_plays(s.n_windows, config.play_windows)) for s in candidates)
@@ -358,29 +405,38 @@ def check_config_on_data(data: ValidationData, config: ValidationConfig) -> None
         "use fewer runs or policies, or longer plays (play_seconds)")
 
 
-def check_even_leave_one_out(config: ValidationConfig, n_recordings: int) -> None:
-    """Refuse leave-one-out runs that are not a multiple of the recordings: run ``r``
-    tests recording ``r`` modulo their number, so any other count weights some
-    recordings more than others in every mean over runs."""
-    if config.scenario != LEAVE_ONE_OUT or n_recordings < 1 or config.runs % n_recordings == 0:
+_BALANCE = {LEAVE_ONE_OUT: "tests each of the {n} labelled recordings in turn, so runs must "
+                           "be a multiple of {n} for each to be the test stream equally often",
+            SEQUENTIAL: "streams chains of the {n} labelled recordings, so runs must be a "
+                        "multiple of {n} for each to be in each place of a chain equally often"}
+
+
+def check_even_runs(config: ValidationConfig, n_recordings: int) -> None:
+    """Refuse runs of scenarios L and S that are not a multiple of the recordings: run
+    ``r`` tests recording ``r`` (or starts its chain at it) modulo their number, so any
+    other count weights some recordings more than others in every mean over runs."""
+    if config.scenario not in BALANCED or n_recordings < 1 or \
+            config.runs % n_recordings == 0:
         return
     below = config.runs // n_recordings * n_recordings
     above = below + n_recordings
     choices = f"{below} or {above}" if below else f"{above}"
     raise GreenlocError(
-        f"scenario {LEAVE_ONE_OUT} tests each of the {n_recordings} labelled recordings in "
-        f"turn, so runs must be a multiple of {n_recordings} for each to be the test stream "
-        f"equally often; got runs = {config.runs}: use --runs {choices}")
+        f"scenario {config.scenario} {_BALANCE[config.scenario].format(n=n_recordings)}; got "
+        f"runs = {config.runs}: use --runs {choices}")
 
 
-def leave_one_out_config(base: ValidationConfig, n_recordings: int) -> ValidationConfig:
-    """Scenario L on top of ``base``, its runs rounded up to a multiple of the
-    recordings (``base.runs`` = 100 on 8 recordings: 104 runs, each recording the test
-    stream 13 times), as ``greenloc reproduce`` runs it."""
+def balanced_config(name: str, base: ValidationConfig, n_recordings: int) -> ValidationConfig:
+    """Scenario ``name`` (L or S) on top of ``base``, its runs rounded up to a multiple of
+    the recordings (``base.runs`` = 100 on 8 recordings: 104 runs; in L each recording
+    the test stream 13 times), as ``greenloc reproduce`` runs it."""
+    if name not in BALANCED:
+        raise GreenlocError(f"scenario {name!r} has no balanced runs; those of "
+                            f"{', '.join(BALANCED)} do")
     if n_recordings < 1:
-        raise GreenlocError("leave-one-out needs labelled recordings")
+        raise GreenlocError(f"scenario {name} needs labelled recordings")
     runs = -(-base.runs // n_recordings) * n_recordings
-    return replace(scenario_config(LEAVE_ONE_OUT, base), runs=runs)
+    return replace(scenario_config(name, base), runs=runs)
 
 
 def validation_tasks(config: ValidationConfig, data: ValidationData) -> list[ValidationTask]:
@@ -475,13 +531,13 @@ def _study_data(root: str | Path, config: ValidationConfig) -> ValidationData:
                                 trust_cameras=config.trust_cameras, annotator=config.annotator)
 
 
-def load_leave_one_out_study(root: str | Path,
-                             config: ValidationConfig) -> tuple[ValidationConfig, LoadedStudy]:
-    """Load the data for scenario L on its default runs: the runs rounded up to a
-    multiple of the labelled recordings (:func:`leave_one_out_config`), then checked as
+def load_balanced_study(root: str | Path,
+                        config: ValidationConfig) -> tuple[ValidationConfig, LoadedStudy]:
+    """Load the data for scenario L or S on its default runs: the runs rounded up to a
+    multiple of the labelled recordings (:func:`balanced_config`), then checked as
     :func:`load_study` checks them."""
     data = _study_data(root, config)
-    config = leave_one_out_config(config, len(data.names))
+    config = balanced_config(config.scenario, config, len(data.names))
     check_config_on_data(data, config)
     return config, LoadedStudy(data, sphere_fingerprint(root))
 
