@@ -11,7 +11,14 @@ from typing import Any
 
 import pandas as pd
 
-from greenloc.records import ACCURACY_COLUMNS, PEER_COLUMNS, SIMULATION, VALIDATION
+from greenloc.records import (
+    ACCURACY_COLUMNS,
+    PEER_COLUMNS,
+    ROOM_KIND_COLUMNS,
+    ROOM_KINDS,
+    SIMULATION,
+    VALIDATION,
+)
 
 
 def _play(mode: str) -> dict[str, Any]:
@@ -34,10 +41,13 @@ def sim_play(mode: str = "S2", **values: Any) -> dict[str, Any]:
 
 
 def val_play(mode: str = "S2", **values: Any) -> dict[str, Any]:
-    """A validation play: scenario A, run 0, greedy, then ``values``."""
+    """A validation play: scenario A, run 0, greedy, the first recording of the stream
+    (position 0), no window counted by room kind, then ``values``."""
     row = {"scenario": "A", "run": 0, "policy": "greedy", **_play(mode), "fraction": 1.0,
-           "sequence": "s01", "n_windows": 60, "n_labelled": 60, "train_sequences": "s02",
-           **{c.name: math.nan for c in (*ACCURACY_COLUMNS, *PEER_COLUMNS)}}
+           "sequence": "s01", "position": 0, "n_windows": 60, "n_labelled": 60,
+           "train_sequences": "s02",
+           **{c.name: math.nan for c in (*ACCURACY_COLUMNS, *ROOM_KIND_COLUMNS, *PEER_COLUMNS)},
+           **{f"n_labelled_{kind}": 0 for kind in ROOM_KINDS}}
     row.update(values)
     return row
 

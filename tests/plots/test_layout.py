@@ -68,11 +68,12 @@ def _plots_imports(source: Path) -> set[str]:
 
 
 def test_statistics_figures_and_text_apart() -> None:
-    # columns <- stats <- text <- figures; files saves; the study modules compose
+    # columns <- stats <- positions, text <- figures; files saves; the study modules compose
     below = {
         "paper": set(),
         "columns": set(),
         "stats": {"paper", "columns"},
+        "positions": {"paper", "columns", "stats"},
         "text": {"paper", "columns", "stats"},
         "figures": {"paper", "columns", "stats", "text"},
         "files": {"paper"},
@@ -80,8 +81,8 @@ def test_statistics_figures_and_text_apart() -> None:
     }
     for unit, allowed in below.items():
         assert _plots_imports(PLOTS / f"{unit}.py") <= allowed, unit
-    for unit in ("columns", "stats", "text", "figures"):  # none of them writes a file
+    for unit in ("columns", "stats", "positions", "text", "figures"):  # none writes a file
         text = (PLOTS / f"{unit}.py").read_text(encoding="utf-8")
         assert "greenloc.atomic" not in text and "savefig" not in text, unit
-    for unit in ("columns", "stats", "text"):  # and only figures draw
+    for unit in ("columns", "stats", "positions", "text"):  # and only figures draw
         assert "matplotlib" not in (PLOTS / f"{unit}.py").read_text(encoding="utf-8"), unit

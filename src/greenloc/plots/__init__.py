@@ -12,6 +12,8 @@ Statistics, figures and report text are apart:
 - :mod:`greenloc.plots.columns`: the record columns read, checked against the schema, and units;
 - :mod:`greenloc.plots.stats`: every number, as DataFrames (summaries, Tables 1-2,
   energy, headroom, the paper's claims judged);
+- :mod:`greenloc.plots.positions`: room accuracy by the recording's place in the test
+  stream and by what covers the true room;
 - :mod:`greenloc.plots.figures`: the figure builders;
 - :mod:`greenloc.plots.text`: Markdown tables and prose;
 - :mod:`greenloc.plots.files`: saving figures atomically;
@@ -30,6 +32,7 @@ from greenloc.plots.figures import (
     figure_validation_error,
     figure_validation_tradeoff,
 )
+from greenloc.plots.positions import accuracy_by_position
 from greenloc.plots.simulation import paper_comparison_simulation, write_simulation_report
 from greenloc.plots.stats import (
     at_points,
@@ -51,6 +54,7 @@ from greenloc.plots.text import table1_markdown, table2_markdown
 from greenloc.plots.validation import write_validation_report
 
 __all__ = [
+    "accuracy_by_position",
     "at_points",
     "energy_at_points",
     "figure_dependence_vs_play",

@@ -657,15 +657,103 @@ def duty_cycle_markdown(table: pd.DataFrame) -> str:
     return "\n".join(blocks)
 
 
+ROOM_KIND_LABELS = {"all": "all", "camera": "camera", "weak": "weak sensor only",
+                    "uncovered": "uncovered"}
+"""Display names of the room kinds of
+:func:`~greenloc.plots.positions.accuracy_by_position`."""
+
+
+def ordinal(n: int) -> str:
+    """``1st``, ``2nd``, ``3rd``, ``4th``, ..., ``11th``, ``21st``."""
+    tail = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{tail}"
+
+
+def fmt_percent(share: object, digits: int = 1) -> str:
+    """A share as a percentage, ``83.1 %``; ``—`` when missing."""
+    try:
+        number = 100 * float(share)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return "—"
+    return f"{fmt_num(number, digits)} %" if np.isfinite(number) else "—"
+
+
+def position_cell(rec: Mapping[str, Any]) -> str:
+    """A policy's cell of the position table: Reinforced (RSS only)'s accuracy, its
+    paired difference to Control in points ± its standard error, and ``↓`` when the
+    difference is below minus twice the standard error."""
+    diff = fmt_num(100 * float(rec["diff_mean"]), 1)
+    sign = "+" if diff != "n/a" and not diff.startswith("-") else ""
+    cell = (f"{fmt_percent(rec['acc_reinforced_rss_mean'])} ({sign}{diff} ± "
+            f"{fmt_num(100 * float(rec['diff_se']), 1)})")
+    return cell + " ↓" if rec["below_2se"] else cell
+
+
+def position_accuracy_markdown(table: pd.DataFrame) -> str:
+    """Room accuracy by position in the stream and room kind
+    (:func:`~greenloc.plots.positions.accuracy_by_position`): one table per scenario,
+    rows position x room kind, Control, then one column per policy."""
+    blocks = []
+    for scenario, sub in table.groupby("scenario", sort=True):
+        policies = list(dict.fromkeys(sub["policy"]))
+        cells = {(r["policy"], r["position"], r["room_kind"]): r
+                 for r in sub.to_dict("records")}
+        header = ["Recording", "True room", "windows per run", "runs", "Control",
+                  *(paper.policy_name(str(p)) for p in policies)]
+        rows = []
+        for rec in sub.drop_duplicates(["position", "room_kind"]).to_dict("records"):
+            pos, kind = rec["position"], rec["room_kind"]
+            row: list[object] = [ordinal(int(pos) + 1), ROOM_KIND_LABELS.get(kind, kind),
+                                 fmt_num(rec["scenario_n_labelled_mean"], 0),
+                                 int(rec["scenario_n_runs"]),
+                                 fmt_percent(rec["scenario_control_mean"])]
+            row += [position_cell(cells[(p, pos, kind)]) if (p, pos, kind) in cells else "—"
+                    for p in policies]
+            rows.append(row)
+        blocks.append(f"#### Scenario {scenario}: room accuracy of Reinforced (RSS only), "
+                      "mean over runs (its difference to Control in points ± s.e.)\n\n"
+                      + markdown_table(header, rows, ["l", "l", *["r"] * (len(header) - 2)]))
+    return "\n".join(blocks)
+
+
+def position_accuracy_section(table: pd.DataFrame) -> str:
+    """The validation report's section on room accuracy by position in the stream and
+    room kind: the reading and the tables."""
+    if table.empty:
+        return "The records hold no labelled window with a room accuracy.\n"
+    return "\n".join([
+        "Per run, each model's room accuracy over the labelled windows of the recording "
+        "streamed in that place (1st: the first recording of the run's stream) whose true "
+        "room a camera covers, only a weak sensor (a PIR) covers, or no oracle covers "
+        "(all: every labelled window); plays weighted by their windows, runs without "
+        "such a window left out. Control: mean over every run of the scenario (it does "
+        "not depend on the policy). Each policy: Reinforced (RSS only), mean over its "
+        "runs, and in brackets Reinforced (RSS only) - Control in percentage points, "
+        "paired by run, ± its standard error (std / sqrt(n), ddof = 1); ↓ marks a "
+        "difference below minus twice its standard error. The system output's accuracy "
+        "is in [accuracy_by_position.csv](accuracy_by_position.csv) too.\n",
+        position_accuracy_markdown(table),
+    ])
+
+
+def skipped_positions(problem: str) -> str:
+    """Why a validation report has no room accuracy by position."""
+    return (f"Room accuracy by position is not reported: {problem}. Records with "
+            "`position` and the room accuracy by room kind (`n_labelled_<kind>`, "
+            "`acc_<model>_<kind>`) get this section.\n")
+
+
 def validation_report(*, n_plays: int, counts: pd.DataFrame, points: Sequence[float],
                       window: float, x: str, bins: int, band: str,
                       config: Mapping[str, Any] | None, notes: str, table1_md: str,
                       table2_md: str, tests: Mapping[str, pd.DataFrame], oracle_md: str,
                       energy: str, headroom: str, figures: list[str],
-                      accuracy_md: str = "", duty_cycle_md: str = "") -> str:
+                      accuracy_md: str = "", duty_cycle_md: str = "",
+                      positions_md: str = "", by_position: bool = False) -> str:
     """The validation ``report.md``: the reading, configuration, notes, Tables 1-2, the
-    paired test, oracle use, energy and headroom sections (already laid out) and the
-    ``figures`` (Markdown lines)."""
+    room accuracy sections, the paired test, oracle use, energy and headroom sections
+    (already laid out) and the ``figures`` (Markdown lines). With ``by_position`` (the
+    report has the table of ``positions_md``), Table 1 points to it."""
     lines = [
         "# greenloc SPHERE validation: report\n",
         "Reproduction of section 5 of Kozlowski et al. (2018) on the public SPHERE "
@@ -686,10 +774,15 @@ def validation_report(*, n_plays: int, counts: pd.DataFrame, points: Sequence[fl
         "## Notes\n",
         (notes.strip() + "\n") if notes.strip() else "No notes were passed.\n",
         "## Table 1: distance error (m)\n",
-        "Also in [table1.md](table1.md) and [table1.csv](table1.csv).\n",
+        "Also in [table1.md](table1.md) and [table1.csv](table1.csv)."
+        + (" Room accuracy by the recording's place in the stream and by what covers the "
+           "true room: see \"Room accuracy by position in the stream and room kind\" "
+           "below." if by_position else "") + "\n",
         table1_md,
         *(["## Room accuracy and error over the whole stream\n", accuracy_md]
           if accuracy_md else []),
+        *(["## Room accuracy by position in the stream and room kind\n", positions_md]
+          if positions_md else []),
         "## Table 2: dependence on the oracles\n",
         "Also in [table2.md](table2.md) and [table2.csv](table2.csv).\n",
         table2_md,

@@ -14,7 +14,7 @@ from typing import Any
 import pandas as pd
 
 from greenloc.atomic import write_csv, write_text
-from greenloc.plots import figures, paper, stats, text
+from greenloc.plots import figures, paper, positions, stats, text
 from greenloc.plots.files import figure_stem, save_figure, slug
 from greenloc.plots.stats import Band, XAxis
 from greenloc.records import matched_policy
@@ -77,6 +77,19 @@ def _headroom_section(frame: pd.DataFrame, out: Path) -> str:
     return text.headroom_section(share)
 
 
+def _positions_section(frame: pd.DataFrame) -> tuple[pd.DataFrame | None, str]:
+    """The table of room accuracy by position and room kind (None without one) and its
+    report section: a sentence why when the records hold room accuracy but not by
+    position, nothing when they hold no room accuracy."""
+    if not stats.validation_accuracies(frame):
+        return None, ""
+    problem = positions.position_problem(frame)
+    if problem is not None:
+        return None, text.skipped_positions(problem)
+    table = positions.accuracy_by_position(frame)
+    return table, text.position_accuracy_section(table)
+
+
 def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
                             config: Mapping[str, Any] | None = None, notes: str = "", *,
                             points: Sequence[float] = paper.POINTS,
@@ -91,7 +104,9 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     ``energy.csv`` and ``energy_tradeoff.csv`` (when every play has energy),
     ``headroom.csv`` (when the records hold the in-sample Underlying error),
     ``duty_cycles.csv`` (when the records hold duty cycles matched to the policies,
-    :func:`~greenloc.plots.stats.duty_cycle_comparison`),
+    :func:`~greenloc.plots.stats.duty_cycle_comparison`), ``accuracy_by_position.csv``
+    (when the records hold room accuracy and ``position``,
+    :func:`~greenloc.plots.positions.accuracy_by_position`),
     ``figures/fig14_dependence_<policy>_<scenario>.png|pdf`` .. ``fig19_error_...``,
     ``figures/energy_tradeoff_<scenario>.png|pdf`` (with energy) and ``report.md``
     with the tables, the paired test, energy, headroom, the figures and ``notes``.
@@ -112,6 +127,7 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     paired = pd.concat([t.assign(scenario=s) for s, t in tests.items()], ignore_index=True)
     paired = paired[["scenario", *[c for c in paired.columns if c != "scenario"]]]
     t1_md, t2_md = text.table1_markdown(t1), text.table2_markdown(t2)
+    by_position, positions_md = _positions_section(frame)  # checks position before writing
 
     write_csv(out / "table1.csv", t1)
     write_csv(out / "table2.csv", t2)
@@ -123,6 +139,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         accuracy = stats.stream_accuracy(frame)
         write_csv(out / "accuracy.csv", accuracy)
         accuracy_md = text.stream_accuracy_markdown(accuracy)
+    if by_position is not None:
+        write_csv(out / "accuracy_by_position.csv", by_position)
     oracle_md = ""
     if "oracle_seconds" in frame.columns:
         use = stats.oracle_use(frame)
@@ -144,5 +162,6 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         n_plays=len(frame), counts=stats.run_counts(frame), points=pts, window=window, x=x,
         bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
         tests=tests, oracle_md=oracle_md, energy=energy, headroom=headroom, figures=figure_md,
-        accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md)
+        accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md, positions_md=positions_md,
+        by_position=by_position is not None and not by_position.empty)
     return write_text(out / "report.md", report)
