@@ -315,3 +315,75 @@ def test_properties_of_the_adapted_model(scenario: tuple[GaussianHMM, list[PlayE
                               new_ap_readings=1.0)
     restored.set_state(method.get_state())
     assert _same_model(restored.current_model(), method.current_model())
+
+
+def test_forget_scales_the_statistics_before_each_play() -> None:
+    rng = np.random.default_rng(11)
+    ref = _three_rooms()
+    plays = [_play(rng, ref.means_ + 5.0, 0), _play(rng, ref.means_ - 5.0, 0)]
+    whole, forgetful = AdaptiveUpdate(), AdaptiveUpdate(forget=0.5)
+    for ev in plays:
+        whole.update(ref, ev)
+        forgetful.update(ref, ev)
+    kept, halved = whole.get_state(), forgetful.get_state()
+    first = AdaptiveUpdate()
+    first.update(ref, plays[0])
+    for key in ("mass", "sum", "sumsq", "moves"):
+        np.testing.assert_allclose(halved[key], kept[key] - 0.5 * first.get_state()[key])
+    # the later play counts more: room 0's mean sits nearer its readings
+    assert forgetful.current_model().means_[0, 0] < whole.current_model().means_[0, 0]
+
+
+def test_gate_serves_the_reference_while_the_adapted_model_forecasts_worse() -> None:
+    rng = np.random.default_rng(12)
+    ref = _three_rooms()
+    method = AdaptiveUpdate(gate=True, room_prior=1.0, play_mass_cap=math.inf,
+                            transition_prior=None)
+    # a wrong camera label teaches room 0 room 1's readings
+    wrong = PlayEvidence(_play(rng, ref.means_, 1).rss_dbm, np.zeros(60, dtype=np.int64))
+    model = method.update(ref, wrong)
+    assert not _same_model(model, ref)  # no fresh evidence against it yet
+    assert method.get_state()["gate_score"][0] == 0.0
+    model = method.update(model, _play(rng, ref.means_, 0))  # room 0 as it is: the
+    assert method.get_state()["gate_score"][0] < 0          # adapted model forecast it worse
+    assert _same_model(model, ref) and _same_model(method.current_model(), ref)
+    restored = AdaptiveUpdate(gate=True)
+    restored.set_state(method.get_state())
+    assert restored.get_state()["gate_score"][0] == method.get_state()["gate_score"][0]
+    legacy = {k: v for k, v in method.get_state().items() if k != "gate_score"}
+    restored.set_state(legacy)
+    assert restored.get_state()["gate_score"][0] == 0.0
+
+
+def test_gate_keeps_a_model_that_forecasts_better() -> None:
+    rng = np.random.default_rng(13)
+    ref = _three_rooms()
+    moved = ref.means_ + np.array([8.0, -8.0])  # the home's radio changed: AP levels moved
+    method = AdaptiveUpdate(gate=True, room_prior=1.0)
+    model = ref
+    for room in (0, 1, 2) * 3:
+        model = method.update(model, _play(rng, moved, room, std=5.0))
+    assert method.get_state()["gate_score"][0] > 0
+    np.testing.assert_allclose(model.means_, moved, atol=1.5)
+
+
+def test_evidence_score_rewards_the_model_that_forecasts_the_oracles() -> None:
+    from greenloc.reestimate.adaptive import SCORE_FLOOR, evidence_score
+
+    rng = np.random.default_rng(14)
+    ref = _three_rooms()
+    ev = _play(rng, ref.means_, 2)
+    swapped = ref.with_params(means=ref.means_[[0, 2, 1]])
+    assert evidence_score(ref, ev) > evidence_score(swapped, ev) >= math.log(SCORE_FLOOR)
+    weak = np.zeros((60, 3))
+    weak[:, 2] = 2.0
+    silent_cam = PlayEvidence(ev.rss_dbm, np.full(60, NO), weak)
+    assert evidence_score(ref, silent_cam) > evidence_score(swapped, silent_cam)
+    assert evidence_score(ref, PlayEvidence(ev.rss_dbm, np.full(60, NO))) == 0.0
+
+
+@pytest.mark.parametrize("options", [{"forget": 0.0}, {"forget": 1.5}, {"gate_forget": -0.1},
+                                     {"gate_forget": math.nan}])
+def test_bad_forgetting(options: dict[str, float]) -> None:
+    with pytest.raises(GreenlocError, match="forget"):
+        AdaptiveUpdate(**options)  # type: ignore[arg-type]

@@ -46,6 +46,20 @@ Gauvain and Lee's MAP adaptation of HMMs):
   model), so that it reaches rooms no oracle covers: the model of a device or
   gain change. Off by default: on the SPHERE recordings the differences between
   recordings are room-specific, not shared.
+* **Forgetting** (``forget``): before each play's statistics are added, those
+  accumulated so far are scaled by ``forget`` (1: kept whole), so that the
+  adapted model follows the home as it is now (a new day, a new person) and the
+  reference keeps a share of at least ``room_prior / (room_prior + cap / (1 -
+  forget))`` in every room.
+* **Optional gate** (``gate``): before a play is learned from, the adapted model
+  and the reference each forecast the play's oracle evidence from its RSS alone
+  (the mean log predictive probability of the camera labels and of the weak
+  sensors' reports, :func:`evidence_score`); the difference, summed over the S1
+  plays with each earlier play's share scaled by ``gate_forget``, decides which
+  of the two the localiser uses: the adapted model while it forecasts the
+  oracles at least as well as the reference, the reference otherwise. The
+  statistics accumulate either way, so the adapted model goes on learning and
+  takes over again once it forecasts better.
 * **Optional guard** (``guard``): an update that lowers the mean log posterior
   of the play's camera rooms (RSS alone) by more than ``guard_tolerance`` is
   retried without the weak evidence, and dropped if it still does.
@@ -85,6 +99,9 @@ _STATE_KEYS = frozenset(_STAT_KEYS + _REF_KEYS)
 _HEAR_KEY = "ref_hearprob"
 """The reference's hearing probabilities: in the state when it has them
 (``missing="hear"``), ``ref_options`` then holding its ``hear_prior`` too."""
+_GATE_KEY = "gate_score"
+"""The gate's summed score difference, in the state (a state written before the gate
+existed loads with 0)."""
 _HEAR_STATS = ("heard", "listened")
 """The hearing counts, in the state beside ``ref_hearprob``; a state written before
 they were kept loads with zero counts (the hearing probabilities were not learned
@@ -136,6 +153,15 @@ class AdaptiveUpdate:
         module notes).
     guard_tolerance : float, default 0.05
         Drop in mean log posterior (nats per camera window) the guard lets pass.
+    forget : float, default 1
+        Scale of the accumulated statistics before each play's are added, in (0, 1]
+        (1: nothing forgotten).
+    gate : bool, default False
+        Use the reference instead of the adapted model while the adapted model
+        forecasts the oracle evidence worse (see the module notes).
+    gate_forget : float, default 0.9
+        Scale of the gate's past score differences before each play's is added, in
+        [0, 1].
 
     Notes
     -----
@@ -159,8 +185,12 @@ class AdaptiveUpdate:
     offset_min_dbm: float = -90.0
     guard: bool = False
     guard_tolerance: float = 0.05
+    forget: float = 1.0
+    gate: bool = False
+    gate_forget: float = 0.9
     name: ClassVar[str] = "adaptive"
     _stats: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _gate_score: float = field(default=0.0, init=False, repr=False)
 
     def __post_init__(self) -> None:
         positive: dict[str, float] = {"room_prior": self.room_prior,
@@ -182,6 +212,10 @@ class AdaptiveUpdate:
         for what, maybe in optional:
             if maybe is not None and not (maybe >= 0 and math.isfinite(maybe)):
                 raise GreenlocError(f"{what} must be finite and >= 0, got {maybe!r}")
+        if not 0 < self.forget <= 1:
+            raise GreenlocError(f"forget must be in (0, 1], got {self.forget!r}")
+        if not 0 <= self.gate_forget <= 1:
+            raise GreenlocError(f"gate_forget must be in [0, 1], got {self.gate_forget!r}")
         if not isinstance(self.new_ap_rooms, int) or self.new_ap_rooms < 1:
             raise GreenlocError(f"new_ap_rooms must be an integer >= 1, got {self.new_ap_rooms!r}")
         if not isinstance(self.em_iterations, int) or self.em_iterations < 1:
@@ -206,6 +240,10 @@ class AdaptiveUpdate:
         hard = evidence.oracle_states != NO_LABEL
         if not (hard.any() or weak_on.any()):
             return model
+        if self.gate:
+            adapted = self._build(self._stats)
+            self._gate_score = self.gate_forget * self._gate_score + (
+                evidence_score(adapted, evidence) - evidence_score(self.reference, evidence))
         weights = [self.weak_weight]
         if self.guard and self.weak_weight > 0 and weak_on.any():
             weights.append(0.0)  # the fallback: the cameras alone
@@ -215,8 +253,16 @@ class AdaptiveUpdate:
             if baseline is None or \
                     _camera_score(candidate, evidence) >= baseline - self.guard_tolerance:
                 self._stats = stats
-                return candidate
-        return model
+                return self._served(candidate)
+        return self._served(model)
+
+    def _served(self, adapted: GaussianHMM) -> GaussianHMM:
+        """The model the localiser uses: ``adapted``, or with the gate closed the
+        reference."""
+        assert self.reference is not None
+        if self.gate and self._gate_score < 0:
+            return self.reference.copy()
+        return adapted
 
     @classmethod
     def from_options(cls, **options: Any) -> AdaptiveUpdate:
@@ -250,6 +296,7 @@ class AdaptiveUpdate:
         if ref.hearing is not None:
             state[_HEAR_KEY] = ref.hearing.copy()
             state["ref_options"] = np.append(state["ref_options"], ref.hear_prior)
+        state[_GATE_KEY] = np.array([self._gate_score])
         return state
 
     def set_state(self, state: Mapping[str, NDArray[Any]]) -> None:
@@ -257,7 +304,12 @@ class AdaptiveUpdate:
         if not state:
             self.reference = None
             self._stats = {}
+            self._gate_score = 0.0
             return
+        gate = np.asarray(state.get(_GATE_KEY, np.zeros(1)), dtype=np.float64)
+        if gate.shape != (1,) or not np.isfinite(gate).all():
+            raise GreenlocError(f"state[{_GATE_KEY!r}] must be one finite number")
+        state = {k: v for k, v in state.items() if k != _GATE_KEY}
         hearing = _HEAR_KEY in state
         counts = [k for k in _HEAR_STATS if k in state]
         if set(state) - {_HEAR_KEY, *_HEAR_STATS} != _STATE_KEYS or \
@@ -297,14 +349,16 @@ class AdaptiveUpdate:
             raise GreenlocError("state['heard'] must not exceed state['listened']")
         self.reference = ref
         self._stats = stats
+        self._gate_score = float(gate[0])
 
     def current_model(self) -> GaussianHMM:
-        """The model the accumulated statistics give (the reference before any update)."""
+        """The model the localiser uses: the one the accumulated statistics give (the
+        reference before any update), or with the gate closed the reference."""
         if self.reference is None:
             raise GreenlocError("no reference yet: pass reference= or call update() first")
         if not self._stats:
             return self.reference.copy()
-        return self._build(self._stats)
+        return self._served(self._build(self._stats))
 
     # ------------------------------------------------------------- internals
     def _check(self, model: GaussianHMM, evidence: PlayEvidence) -> FloatArray:
@@ -332,14 +386,15 @@ class AdaptiveUpdate:
     def _candidate(self, model: GaussianHMM, x: FloatArray, evidence: PlayEvidence,
                    weak_weight: float) -> tuple[GaussianHMM, dict[str, FloatArray]]:
         """EM on one play: the adapted model and the statistics it was built from."""
-        current, stats = model, self._stats
+        current, kept = model, {k: v * self.forget for k, v in self._stats.items()}
+        stats = kept
         moves = (transition_counts(np.asarray(evidence.oracle_states), model.n_states)
                  if self.transition_prior is not None else None)
         for _ in range(self.em_iterations):
             resp = _responsibilities(current, evidence, weak_weight)
             play = _play_stats(x, resp, self.play_mass_cap, hearing="heard" in self._stats)
-            stats = {k: self._stats[k] + v for k, v in play.items()}
-            stats["moves"] = self._stats["moves"] + (moves if moves is not None else 0.0)
+            stats = {k: kept[k] + v for k, v in play.items()}
+            stats["moves"] = kept["moves"] + (moves if moves is not None else 0.0)
             current = self._build(stats)
         return current, stats
 
@@ -473,3 +528,28 @@ def _camera_score(model: GaussianHMM, evidence: PlayEvidence) -> float:
     ok = np.flatnonzero(labels != NO_LABEL)
     post = model.predict_proba(evidence.rss_dbm)
     return float(np.log(np.maximum(post[ok, labels[ok]], 1e-300)).mean())
+
+
+SCORE_FLOOR = 1e-4
+"""The least predictive probability a window's evidence is scored with, so that one
+window the model rules out costs at most ``log(1e4)`` nats."""
+
+
+def evidence_score(model: GaussianHMM, evidence: PlayEvidence) -> float:
+    """How well ``model`` forecasts a play's oracle evidence from its RSS alone: the mean
+    over the windows an oracle speaks about of the log predictive probability of what
+    it said (a camera's room; a weak sensor's report, ``log sum_s p(s | rss) L(s)`` with
+    its likelihood ``L`` scaled to a maximum of 1), each floored at
+    :data:`SCORE_FLOOR`; 0 for a play without such a window."""
+    labels = np.asarray(evidence.oracle_states)
+    hard = labels != NO_LABEL
+    weak_on = _weak_windows(evidence) & ~hard
+    if not (hard.any() or weak_on.any()):
+        return 0.0
+    post = model.predict_proba(evidence.rss_dbm)
+    scores = [post[hard, labels[hard]]]
+    if weak_on.any():
+        weak = np.asarray(evidence.weak_loglik, dtype=np.float64)[weak_on]
+        likelihood = np.exp(weak - weak.max(axis=1, keepdims=True))
+        scores.append((post[weak_on] * likelihood).sum(axis=1))
+    return float(np.log(np.maximum(np.concatenate(scores), SCORE_FLOOR)).mean())
