@@ -5,8 +5,9 @@ plays (60 s of 1 s windows, cameras and PIRs as the validation gives them) and t
 the adaptive update over the whole stream with the oracles on in every play, once with
 the update method's defaults and once with the reference options (by default those of
 the build before issue 23: ``play_mass_cap = 100``, no forgetting, no gate), in
-alternation, ``--repeats`` times each. Printed: the least time per play (the run least disturbed by other work) of each and
-their ratio (the target: within 1.5x), measured in the same run.
+alternation, ``--repeats`` times each. Printed: the least time per play of each (the
+repeat least disturbed by other work) and their ratio (the target: within 1.5x),
+measured in the same run.
 
     python benchmarks/bench_update.py [--sphere PATH] [--repeats 9]
         [--reference 'play_mass_cap=100,forget=1,gate=false']
