@@ -1,6 +1,7 @@
 """The starting-model fit without labels: EM over the oracles' evidence recovers the
 rooms of a synthetic home; labels win where present; a location no oracle covers
-keeps the house-wide prior."""
+keeps the house-wide prior; a motion sensor's silent windows within a stay are
+learned as its reports where its stays pass the audit."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from hypothesis import strategies as st
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
 from greenloc.localiser import FitSettings, fit_model_family, fit_starting_model
-from greenloc.localiser.fitting import weak_reliability
+from greenloc.localiser.fitting import bracketed, stay_reliability, weak_reliability
 from greenloc.observations import NO_LABEL
 
 MEANS = np.array([[-50.0, -80.0, -70.0], [-80.0, -50.0, -70.0], [-70.0, -70.0, -50.0],
@@ -209,7 +210,9 @@ def test_fit_from_any_evidence_is_a_valid_model(seed: int, n_windows: int, hard_
     np.testing.assert_allclose(model.transmat_.sum(axis=1), 1.0)
     assert (model.stds_ >= 1.0).all()
     assert ((model.hearprob_ > 0) & (model.hearprob_ < 1)).all()
-    covered = int((((hard != NO_LABEL) | (weak != NO_LABEL)) & ~np.isnan(x).all(axis=1)).sum())
+    # the covered windows: reported, or within a stay the weak reports bracket
+    spoken = (hard != NO_LABEL) | (weak != NO_LABEL) | (bracketed(weak, hard) != NO_LABEL)
+    covered = int((spoken & ~np.isnan(x).all(axis=1)).sum())
     assert sum(e.oracle_windows for e in start.evidence) <= covered + 1e-6
     for e in start.evidence:
         assert e.weak_reliability is None or 0.0 <= e.weak_reliability <= 1.0
@@ -224,3 +227,92 @@ def test_the_chance_rate_of_the_audit_is_per_recording() -> None:
                                                                    NO_LABEL)]
     reliability = weak_reliability(known, weak, 3)
     assert reliability[1] == 0.0  # pooled, the rate would have made it 1 - 10 / 20
+
+
+def test_bracketed_windows_lie_between_two_weak_reports_of_one_location() -> None:
+    _ = NO_LABEL
+    weak = np.array([_, 2, _, _, 2, _, 1, _, 1, 2, _, 2, _, 0, _, _, 0, _])
+    hard = np.array([_, _, _, _, _, _, _, _, _, _, _, _, _, 0, _, 1, _, _])
+    # 2 .. 2 brackets two windows, 1 .. 1 one, 2 2 nothing between; with the hard
+    # reports, 0 (camera) .. 0 opens no bracket and the camera's 1 ends the last one
+    assert bracketed(weak, hard).tolist() == [_, _, 2, 2, _, _, _, 1, _, _, 2, _,
+                                              _, _, _, _, _, _]
+    # without them, the weak reports of 0 bracket the camera's windows too
+    assert bracketed(weak).tolist() == [_, _, 2, 2, _, _, _, 1, _, _, 2, _,
+                                        _, _, 0, 0, _, _]
+    assert (bracketed(np.full(4, NO_LABEL)) == NO_LABEL).all()
+
+
+def _still_and_moving(seed: int, fire_share: float, n_rec: int = 2, n_windows: int = 3000
+                      ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray],
+                                 list[np.ndarray]]:
+    """The home of :func:`_recordings` with a PIR in each camera room too (half their
+    windows), but room 2's PIR sees movement only: it fires in ``fire_share`` of the
+    room's windows, and while still (the other windows) the person is elsewhere in the
+    room, 8 dB lower on AP 2."""
+    rng = np.random.default_rng(seed)
+    rss, truth, cams, pirs = [], [], [], []
+    for _ in range(n_rec):
+        x, s = _home().sample(n_windows, rng)
+        moving = (s == 2) & (rng.random(s.size) < fire_share)
+        x[(s == 2) & ~moving, 2] -= 8.0
+        cams.append(np.where((s <= 1) & (rng.random(s.size) < 0.7), s, NO_LABEL))
+        pirs.append(np.where(moving | ((s <= 1) & (rng.random(s.size) < 0.5)), s, NO_LABEL))
+        rss.append(x)
+        truth.append(s)
+    return rss, truth, cams, pirs
+
+
+def test_a_stay_between_two_motion_reports_teaches_its_still_windows_too() -> None:
+    """A PIR that fires in a third of its room's windows: the room is learned from the
+    silent windows of its stays too (as from the labels), not from the windows in which
+    the person moves alone, 8 dB apart on AP 2."""
+    rss, truth, cams, pirs = _still_and_moving(7, fire_share=0.3)
+    reliability = stay_reliability(cams, pirs, N)
+    assert reliability[2] > 0.9  # no camera sees the person between two room-2 reports
+    none = [np.full(s.size, NO_LABEL) for s in truth]
+    start = fit_starting_model(rss, none, pirs, N, FitSettings(), oracle_states=cams)
+    labelled = fit_starting_model(rss, truth, pirs, N, FitSettings())
+    x = np.concatenate(rss)
+    fired = x[np.concatenate(pirs) == 2, 2]
+    in_room = np.concatenate(truth) == 2
+    assert start.model.means_[2, 2] == pytest.approx(labelled.model.means_[2, 2], abs=1.0)
+    assert abs(start.model.means_[2, 2] - np.nanmean(fired)) > 3.0
+    # the room's windows are (most of) its windows, not its reported third
+    room_windows = int((in_room & ~np.isnan(x).all(axis=1)).sum())
+    assert start.evidence[2].oracle_windows > 0.8 * room_windows
+    assert start.evidence[2].oracle_windows > 2 * fired.size
+    # and its still windows decode to it
+    still = [(s == 2) & (p == NO_LABEL) for s, p in zip(truth, pirs, strict=True)]
+    hits = np.concatenate([start.model.predict(xx)[m] == 2
+                           for xx, m in zip(rss, still, strict=True)])
+    assert hits.mean() > 0.9
+
+
+def test_a_sensor_whose_silence_means_the_person_left_keeps_its_reports_alone() -> None:
+    """A PIR that fires in every window of room 2: between its reports the person is
+    away, in room 0 (seen by the camera) or in room 3 (seen by nothing). Its stays fail
+    the audit, so the unseen visits to room 3 do not join room 2 as its reports."""
+    _ = NO_LABEL
+    weak_block = [2] * 5 + [_] * 5 + [2] * 5 + [_] * 5
+    hard_block = [_] * 5 + [0, _, 0, _, 0] + [_] * 10
+    room = np.array(([2] * 5 + [0] * 5 + [2] * 5 + [3] * 5) * 20)
+    weak = [np.array(weak_block * 20)]
+    hard = [np.array(hard_block * 20)]
+    assert stay_reliability(hard, weak, N)[2] < 0.5
+    rng = np.random.default_rng(8)
+    level = np.array([-80.0, -70.0, -50.0, -65.0])[room]
+    x = level[:, None] + rng.normal(0.0, 2.0, (room.size, M))
+    start = fit_starting_model([x], _unlabelled(room.size), weak, N, FitSettings(),
+                               oracle_states=hard)
+    # room 2 has its 200 reported windows' mass and their level, not room 3's 100
+    assert start.evidence[2].oracle_windows == pytest.approx(200.0, abs=2.0)
+    assert start.model.means_[2, 0] == pytest.approx(-50.0, abs=0.5)
+
+
+def test_stay_reliability_is_the_audit_of_the_bracketed_windows() -> None:
+    rng = np.random.default_rng(9)
+    known = [np.where(rng.random(300) < 0.5, rng.integers(0, 3, 300), NO_LABEL)]
+    weak = [np.where(rng.random(300) < 0.2, rng.integers(0, 3, 300), NO_LABEL)]
+    np.testing.assert_array_equal(stay_reliability(known, weak, 3),
+                                  weak_reliability(known, [bracketed(weak[0])], 3))

@@ -17,6 +17,7 @@ from greenloc.localiser.fitting import (
     fit_model_family,
     fit_starting_model,
     fit_weak_sensors,
+    stay_reliability,
     weak_reliability,
 )
 from greenloc.localiser.folder import (
@@ -38,4 +39,4 @@ __all__ = ["DECODERS", "MODEL_INFO_FILE", "SOURCES", "STATE_FILE", "WEAK_MODELS"
            "LocationEvidence", "ModelFolder",
            "PlayOutcome", "StartingModel", "fit_model_family", "fit_starting_model",
            "fit_weak_sensors", "load_model_folder", "load_state", "posterior_of",
-           "save_model_folder", "save_state", "weak_reliability"]
+           "save_model_folder", "save_state", "stay_reliability", "weak_reliability"]

@@ -19,7 +19,13 @@ that prior. Before it, a weak-sensor audit (:func:`weak_reliability`) leaves out
 the reports of a location that fall in windows known to be elsewhere (a label, a
 hard oracle) as often as chance would have them: a motion sensor that sees the
 neighbouring room, or only passers-by, would otherwise give its location the
-statistics of another. ``docs/format.md`` (section "Fitting without labels") states the rules.
+statistics of another. Then the stay rule (:func:`stay_reliability`): a motion
+sensor sees movement, not presence, so the silent windows between two of its
+reports with no other oracle speaking in between are taken as the same stay and
+weighed as its reports, for the locations whose stays pass the same audit (a
+camera seldom sees the person elsewhere during them); without it the fit learns
+a room only from the windows in which the person moves there (a third of a
+bedroom's). ``docs/format.md`` (section "Fitting without labels") states the rules.
 """
 
 from __future__ import annotations
@@ -32,7 +38,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
-from greenloc.hmm.stats import GaussianStats, hearing_probabilities, transition_counts
+from greenloc.hmm.stats import (
+    GaussianStats,
+    hearing_probabilities,
+    shrunk_variances,
+    transition_counts,
+)
 from greenloc.observations import (
     NO_LABEL,
     fit_weak_table,
@@ -57,20 +68,24 @@ ORACLE_EM_TOL_DB = 0.01
 ORACLE_WEAK_WEIGHT = 2.0
 """Scale of the weak sensors' log-likelihoods in the E-step of the fit without labels,
 chosen by nested leave-one-out cross-validation over the eight shared SPHERE
-recordings among 1, 1.5, 2, 3 and 4 (2 in six of the eight outer folds;
+recordings among 1, 1.5, 2, 3 and 4 (2 in six of the eight outer folds), and again
+with the stay rule and the variance prior among 1.5, 2 and 3 (2 in every fold;
 ``docs/run.md``)."""
 ORACLE_SMOOTHING = 1.0
-ORACLE_HEAR_PRIOR = 2.0
-"""The transition smoothing and the hearing prior of the fit from the oracles' evidence
-(it applies no ``std_prior``): the values ``ORACLE_WEAK_WEIGHT`` was chosen with. The
-fit from labels' defaults (``FitSettings``) were chosen on that fit alone; on this
-one they cost the example home 4.4 points of room accuracy and left SPHERE's
-leave-one-out Control where it was (0.4 points lower with the variance prior too;
-``docs/adaptation.md`` section 12)."""
+"""The transition smoothing of the fit from the oracles' evidence, in place of the
+settings' (``FitSettings.smoothing``, 0.1 by default, chosen on the fit from labels):
+the soft moves between covered windows are fewer and less sure than labelled ones.
+Between the two, a nested leave-one-out on SPHERE chose 1 in five folds of eight
+(Control within 0.1 point either way), and 0.1 costs the example home of ``greenloc
+example`` 3.4 points (``docs/run.md``). The variance prior and the hearing prior are
+the settings' (``std_prior``, ``hear_prior``), as in the fit from labels: with the
+stay rule, the hearing prior 10 was chosen over 2 in every fold."""
 WEAK_MIN_RELIABILITY = 0.5
-"""The weak-sensor audit of the fit without labels: the reports of a location less
-reliable than this against the labels and hard oracles (:func:`weak_reliability`)
-are left out of its E-step (the camera audit's share, ``docs/format.md``)."""
+"""The audits of the fit without labels (the camera audit's share, ``docs/format.md``):
+the reports of a location less reliable than this against the labels and hard
+oracles (:func:`weak_reliability`) are left out of its E-step, and the silent windows
+between two reports of a location are weighed as its reports only where its stays
+are at least this reliable (:func:`stay_reliability`)."""
 PRIORS = ("house-wide", "path-loss")
 """The prior of a (location, AP) pair without evidence: the AP's house-wide Gaussian,
 or the path loss from the positions fitted on the learned pairs."""
@@ -105,10 +120,9 @@ class FitSettings:
         location fitted from few windows gets the AP's typical spread, not a narrow
         one of its own). This default, ``smoothing`` 0.1 and ``hear_prior`` 10 won a
         nested leave-one-recording-out cross-validation of the fit from labels on
-        the SPHERE recordings (``docs/adaptation.md`` section 12), and apply when
-        every training recording has labels. The fit from the oracles' evidence
-        (any recording without labels) has its own: :data:`ORACLE_SMOOTHING`,
-        :data:`ORACLE_HEAR_PRIOR` and no variance prior.
+        the SPHERE recordings (``docs/adaptation.md`` section 12). The fit from the
+        oracles' evidence (any recording without labels) uses ``std_prior`` and
+        ``hear_prior`` too, with its own smoothing, :data:`ORACLE_SMOOTHING`.
     """
 
     min_std_db: float = 1.0
@@ -136,7 +150,8 @@ class LocationEvidence:
     oracle_windows : float
         Windows holding RSS that the oracles' evidence gave the location in the
         recordings without labels: the posterior mass of the oracle-covered windows
-        (a camera's window counts one, a motion sensor's window its share).
+        (a camera's window counts one, a motion sensor's window, or a silent window
+        of a stay its reports bracket, its share).
     weak_reliability : float or None
         The reliability of the weak reports of the location against the known
         windows (:func:`weak_reliability`) in a fit without labels; None where it
@@ -240,9 +255,11 @@ def fit_starting_model(rss_dbm: Sequence[FloatArray], labels: Sequence[IntArray]
     StartingModel
         When every recording has labels, the supervised fit (as before oracles
         could teach it). Otherwise EM over the oracle-covered windows of the
-        recordings without labels, with the labelled windows of the others held
-        fixed (the module notes); a location no label and no oracle covers keeps
-        the house-wide prior. ``evidence`` says what each location got.
+        recordings without labels (with the silent windows of the stays their
+        motion sensors' reports bracket, where the stays pass the audit), with the
+        labelled windows of the others held fixed (the module notes); a location no
+        label and no oracle covers keeps the house-wide prior. ``evidence`` says
+        what each location got.
 
     Raises
     ------
@@ -273,7 +290,9 @@ def fit_starting_model(rss_dbm: Sequence[FloatArray], labels: Sequence[IntArray]
 @dataclass(frozen=True, eq=False)
 class _Recording:
     """One recording's windows as the fit uses them: ``weak`` the weak reports its
-    E-step fuses, ``reported`` all of them (the weak table learns from these)."""
+    E-step fuses (those the audit kept, and the silent windows of the stays they
+    bracket), ``reported`` the sensors' own, all of them (the weak table learns from
+    these)."""
 
     rss_dbm: FloatArray
     labels: IntArray
@@ -386,16 +405,98 @@ def _audited(recordings: Sequence[_Recording], n_states: int
                     .astype(np.int64), reported=r.weak) for r in recordings], reliability
 
 
+def bracketed(weak_states: IntArray, hard_states: IntArray | None = None) -> IntArray:
+    """Per window, the location whose weak reports bracket it: the window lies between
+    two consecutive reports, both a weak report of that location, with no report in
+    between; ``NO_LABEL`` elsewhere (and at the reports themselves).
+
+    Parameters
+    ----------
+    weak_states : array (T,)
+        The location a weak sensor reported in each window, ``NO_LABEL`` where none.
+    hard_states : array (T,), optional
+        The location a hard oracle reported, ``NO_LABEL`` where none. With it a hard
+        report is a report too: it ends a bracket (a camera that sees the person
+        says where they are) and cannot open or close one (a window a hard oracle
+        reports is no motion sensor's report). Without it the hard reports are
+        ignored (the windows :func:`stay_reliability` checks against them).
+
+    Returns
+    -------
+    ndarray (T,)
+        The bracketing location of each window, ``NO_LABEL`` where none.
+    """
+    weak = np.asarray(weak_states, dtype=np.int64)
+    hard = np.full(weak.shape, NO_LABEL, dtype=np.int64) if hard_states is None \
+        else np.asarray(hard_states, dtype=np.int64)
+    report = np.where(hard != NO_LABEL, hard, weak)
+    t = np.arange(weak.size)
+    reported = report != NO_LABEL
+    before = np.maximum.accumulate(np.where(reported, t, -1))
+    after = np.minimum.accumulate(np.where(reported, t, weak.size)[::-1])[::-1]
+    inside = np.flatnonzero(~reported & (before >= 0) & (after < weak.size))
+    a, b = before[inside], after[inside]
+    same = (report[a] == report[b]) & (hard[a] == NO_LABEL) & (hard[b] == NO_LABEL)
+    out = np.full(weak.shape, NO_LABEL, dtype=np.int64)
+    out[inside[same]] = report[a[same]]
+    return out
+
+
+def stay_reliability(known: Sequence[IntArray], weak_states: Sequence[IntArray],
+                     n_states: int) -> FloatArray:
+    """Per location r, how well the silent windows between two consecutive weak reports
+    of r (:func:`bracketed`, the hard reports ignored) hold the person in r: the
+    weak-sensor audit (:func:`weak_reliability`) of those windows as if r's sensor
+    had reported them. 1: the person is never known elsewhere between two reports of
+    r (a motion sensor that misses a still person, such as one asleep); near 0: the
+    person is known elsewhere there as often as anywhere (a sensor that reports
+    nearly every window of r, whose silence means they left). NaN where it cannot be
+    measured.
+
+    Parameters
+    ----------
+    known, weak_states : sequences of arrays (T,), one pair per recording
+        The known location of each window (a label, a hard oracle) and the weak
+        sensors' report (``NO_LABEL`` where none).
+    n_states : int
+        Number of locations.
+
+    Returns
+    -------
+    ndarray (N,)
+        The reliability of each location's stays, in [0, 1] or NaN.
+    """
+    return weak_reliability(known, [bracketed(w) for w in weak_states], n_states)
+
+
+def _with_stays(recordings: Sequence[_Recording], n_states: int) -> list[_Recording]:
+    """The stay rule: in each recording without labels, the silent windows its weak
+    reports of a location bracket (:func:`bracketed`, with its hard reports) join the
+    E-step as that location's reports, for the locations whose stays are at least
+    :data:`WEAK_MIN_RELIABILITY` reliable (:func:`stay_reliability`; an unmeasured one
+    is not extended). The weak table keeps learning from the sensors' own reports."""
+    reliability = stay_reliability([r.known for r in recordings],
+                                   [r.weak for r in recordings], n_states)
+    holds = np.nan_to_num(reliability, nan=0.0) >= WEAK_MIN_RELIABILITY
+    out = []
+    for r in recordings:
+        stay = bracketed(r.weak, r.hard)
+        extend = (stay != NO_LABEL) & holds[np.maximum(stay, 0)] & (not r.labelled)
+        out.append(replace(r, weak=np.where(extend, stay, r.weak).astype(np.int64),
+                           reported=r.reported) if extend.any() else r)
+    return out
+
+
 def _fit_from_evidence(recordings: Sequence[_Recording], n_states: int,
                        cfg: FitSettings, log_distance: FloatArray | None = None
                        ) -> StartingModel:
     """EM over the oracle-covered windows (the module notes)."""
-    cfg = replace(cfg, smoothing=ORACLE_SMOOTHING, hear_prior=ORACLE_HEAR_PRIOR,
-                  std_prior=0.0)
+    cfg = replace(cfg, smoothing=ORACLE_SMOOTHING)
     weak_used = cfg.weak_model != "none"
     reliability = np.full(n_states, np.nan)
     if weak_used:
         recordings, reliability = _audited(recordings, n_states)
+        recordings = _with_stays(recordings, n_states)
     covered = np.zeros(n_states, dtype=bool)
     for r in recordings:
         if r.labelled:
@@ -575,9 +676,11 @@ def _m_step(recordings: Sequence[_Recording], resps: Sequence[FloatArray | None]
             covered: NDArray[np.bool_], prior: _HousePrior, n_states: int,
             cfg: FitSettings) -> tuple[GaussianHMM, str]:
     """The model from the weighted windows: per (location, AP) the weighted Gaussian
-    where it holds at least the engine's ``min_samples`` readings, else the house-wide
-    one; the hearing probabilities by the engine's rule; the transitions and the start
-    from the weighted moves."""
+    where it holds at least the engine's ``min_samples`` readings, its variance shrunk
+    towards the AP's pooled within-location variance by ``cfg.std_prior`` readings
+    (:func:`~greenloc.hmm.stats.shrunk_variances`, as the fit from labels), else the
+    prior's; the hearing probabilities by the engine's rule; the transitions and the
+    start from the weighted moves."""
     n_aps = recordings[0].rss_dbm.shape[1]
     mass, total, total_sq = (np.zeros((n_states, n_aps)) for _ in range(3))
     windows = np.zeros(n_states)
@@ -600,6 +703,7 @@ def _m_step(recordings: Sequence[_Recording], resps: Sequence[FloatArray | None]
     stats = GaussianStats(mass, total, total_sq, windows)
     ok = mass >= GaussianHMM().min_samples
     mean, var = stats.moments()
+    var = shrunk_variances(var, mass, ok, cfg.std_prior)
     prior_means, prior_stds, kind = prior.fill(mean, np.sqrt(var), ok, n_states)
     means = np.where(ok, mean, prior_means)
     stds = np.maximum(np.where(ok, np.sqrt(np.where(ok, var, 0.0)), prior_stds), cfg.min_std_db)
