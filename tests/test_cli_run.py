@@ -143,8 +143,8 @@ def test_fit_without_labels_from_the_oracles(tmp_path: Path) -> None:
     assert sources == {"cell0": "oracles", "cell1": "prior", "cell2": "prior",
                        "cell3": "oracles", "cell4": "prior", "cell5": "oracles"}
     assert all(e["label_windows"] == 0 for e in info["model"]["evidence"])
-    # the fit from the oracles has its own priors, the fit from labels the settings'
-    assert info["model"]["fit"] == {"smoothing": 1.0, "hear_prior": 2.0, "std_prior": 0.0}
+    # the fit from the oracles has its own smoothing, the settings' priors
+    assert info["model"]["fit"] == {"smoothing": 1.0, "hear_prior": 10.0, "std_prior": 1000.0}
     _fit(EXAMPLE, tmp_path / "labelled")
     labelled = tomllib.loads((tmp_path / "labelled" / "model.toml").read_text())
     assert labelled["model"]["fit"] == {"smoothing": 0.1, "hear_prior": 10.0,

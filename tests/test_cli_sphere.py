@@ -161,8 +161,8 @@ def test_reproduce_skips_sphere_without_data(tmp_path: Path,
     assert "(simulation/report.md)" in index and "not run" in index
 
 
-def test_reproduce_runs_scenarios_a_b_and_leave_one_out(sphere_dir: Path,
-                                                       tmp_path: Path) -> None:
+def test_reproduce_runs_scenarios_a_b_leave_one_out_and_sequential(sphere_dir: Path,
+                                                                  tmp_path: Path) -> None:
     cfg = tmp_path / "tiny.toml"
     cfg.write_text("[simulation]\naps = [5]\ncells = [10]\ncoverage = [1.0]\npolicies = "
                    '["greedy"]\nlayouts = 1\nplays = 3\nsteps = 10\n\n[validation]\nruns = 2\n'
@@ -173,7 +173,7 @@ def test_reproduce_runs_scenarios_a_b_and_leave_one_out(sphere_dir: Path,
                                        "--no-progress"])
     assert result.exit_code == 0, result.output
     records = pd.read_parquet(out / "sphere" / "records.parquet")
-    assert sorted(records["scenario"].unique()) == ["A", "B", "L"]
+    assert sorted(records["scenario"].unique()) == ["A", "B", "L", "S"]
     assert (out / "sphere" / "scenario-A" / "parts" / "A-run0001.parquet").is_file()
     assert (out / "sphere" / "scenario-B" / "parts" / "B-run0001.parquet").is_file()
     # L: 2 runs asked, rounded up to one per recording, each the test stream once
@@ -182,12 +182,19 @@ def test_reproduce_runs_scenarios_a_b_and_leave_one_out(sphere_dir: Path,
     assert sorted(loo["run"].unique()) == list(range(n))
     assert loo.groupby("run")["sequence"].nunique().eq(1).all()
     assert loo.drop_duplicates("run")["sequence"].nunique() == n
+    # S: rounded up alike, the chains of two first, each recording in each place once
+    seq = records[(records["scenario"] == "S") & (records["policy"] == "greedy")]
+    assert sorted(seq["run"].unique()) == list(range(n))
+    places = seq.drop_duplicates(["run", "position"])
+    assert all(list(p) == [0, 1] for p in places.groupby("run")["position"].apply(list))
+    assert all(places[places["position"] == k]["sequence"].nunique() == n for k in (0, 1))
     assert "duty-cycle@greedy" in set(records["policy"])
     table1 = pd.read_csv(out / "sphere" / "table1.csv")
-    assert set(table1["scenario"]) == {"A", "B", "L"}
+    assert set(table1["scenario"]) == {"A", "B", "L", "S"}
     index = (out / "report.md").read_text()
     assert "(simulation/report.md)" in index and "(sphere/report.md)" in index
     assert f"Scenario L: {n} runs, each of the {n} recordings the test stream once" in index
+    assert f"Scenario S: {n} runs, chains of two and three recordings" in index
 
 
 @pytest.fixture(scope="module")

@@ -145,7 +145,7 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert [r["play"] for r in records if r.get("bootstrap")] == list(range(9))
     assert (state / MODEL_DIR / "localiser.npz").is_file()
     info = tomllib.loads((state / MODEL_DIR / "model.toml").read_text())["model"]
-    assert info["fit"] == {"smoothing": 1.0, "hear_prior": 2.0, "std_prior": 0.0}
+    assert info["fit"] == {"smoothing": 1.0, "hear_prior": 10.0, "std_prior": 1000.0}
     assert {e["location"] for e in info["evidence"]} == set(synth.LOCATIONS)
     assert _bootstrap_doc(state)["done"] is True
     # a restart after the bootstrap serves from the state folder's model
