@@ -13,6 +13,8 @@ from greenloc import GaussianHMM, GreenlocError
 from greenloc.reestimate import AdaptiveUpdate, PlayEvidence, make_update_method
 
 NO = -1
+EARLIER = {"play_mass_cap": 100.0, "weak_weight": 1.0, "forget": 1.0}
+"""The defaults before issue 23, for the tests of a mechanism that need their numbers."""
 
 
 def _model(means: list[list[float]], std: float = 3.0, stay: float = 0.9) -> GaussianHMM:
@@ -102,9 +104,9 @@ def test_guard_rejects_a_weak_update_that_hurts_the_camera_windows() -> None:
     weak = np.zeros((80, 2))
     weak[20:] = [-30.0, 0.0]  # "B" for the 60 windows no camera saw
     ev = PlayEvidence(x, labels, weak)
-    camera_only = AdaptiveUpdate(weak_weight=0.0).update(ref, ev)
-    unguarded = AdaptiveUpdate().update(ref, ev)
-    guarded = AdaptiveUpdate(guard=True, guard_tolerance=0.01).update(ref, ev)
+    camera_only = AdaptiveUpdate(**{**EARLIER, "weak_weight": 0.0}).update(ref, ev)
+    unguarded = AdaptiveUpdate(**EARLIER).update(ref, ev)
+    guarded = AdaptiveUpdate(**EARLIER, guard=True, guard_tolerance=0.01).update(ref, ev)
     assert unguarded.means_[1, 0] > -64.0  # B dragged onto A's readings
 
     def camera_score(m: GaussianHMM) -> float:
@@ -197,7 +199,8 @@ def test_new_ap_enters_once_three_rooms_know_it_with_one_shared_std() -> None:
     rng = np.random.default_rng(8)
     ref = _model([[-60.0, np.nan], [-80.0, np.nan], [-70.0, np.nan], [-90.0, np.nan]])
     truth = np.array([[-60.0, -65.0], [-80.0, -85.0], [-70.0, -75.0], [-90.0, -95.0]])
-    method = AdaptiveUpdate()  # 3 rooms with 60 effective readings each (a play gives 37.5)
+    # 3 rooms with 60 effective readings each (a play gives 37.5)
+    method = AdaptiveUpdate(**EARLIER, new_ap_readings=60.0)
     model = ref
     for room in (0, 0, 1, 1, 2):
         model = method.update(model, _play(rng, truth, room))
@@ -321,12 +324,12 @@ def test_forget_scales_the_statistics_before_each_play() -> None:
     rng = np.random.default_rng(11)
     ref = _three_rooms()
     plays = [_play(rng, ref.means_ + 5.0, 0), _play(rng, ref.means_ - 5.0, 0)]
-    whole, forgetful = AdaptiveUpdate(), AdaptiveUpdate(forget=0.5)
+    whole, forgetful = AdaptiveUpdate(forget=1.0), AdaptiveUpdate(forget=0.5)
     for ev in plays:
         whole.update(ref, ev)
         forgetful.update(ref, ev)
     kept, halved = whole.get_state(), forgetful.get_state()
-    first = AdaptiveUpdate()
+    first = AdaptiveUpdate(forget=1.0)
     first.update(ref, plays[0])
     for key in ("mass", "sum", "sumsq", "moves"):
         np.testing.assert_allclose(halved[key], kept[key] - 0.5 * first.get_state()[key])

@@ -39,7 +39,9 @@ def test_oracles_always_on_learn_a_recording(sphere_dir: Path) -> None:
     study = control.n_aps - 1
     assert np.isnan(control.means_[:, study]).all()
     default = learned(AdaptiveUpdate())
-    assert error(default) < error(control) - 0.5  # Control 1.57 m, adapted 0.82 m
-    assert np.isnan(default.means_[:, study]).all()  # too few rooms hear it: left out
+    assert error(default) < error(control) - 0.5  # Control 1.71 m, adapted 0.80 m
+    assert np.isfinite(default.means_[:, study]).all()  # three rooms heard it: learned
+    gated = learned(AdaptiveUpdate(new_ap_readings=60.0))
+    assert np.isnan(gated.means_[:, study]).all()  # too few readings of it: left out
     ungated = learned(AdaptiveUpdate(new_ap_rooms=1, new_ap_readings=0.0))
     assert np.isfinite(ungated.means_[:, study]).all()

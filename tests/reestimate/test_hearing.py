@@ -95,7 +95,8 @@ def test_adaptive_prior_limits() -> None:
     np.testing.assert_array_equal(kept.hearprob_, REF_HEAR)  # inf: the reference, exactly
     strong = _learn(AdaptiveUpdate(hear_room_prior=1e9), 4)
     np.testing.assert_allclose(strong.hearprob_, REF_HEAR, atol=1e-6)
-    empirical = _learn(AdaptiveUpdate(hear_room_prior=1e-9, play_mass_cap=math.inf), 4)
+    empirical = _learn(AdaptiveUpdate(hear_room_prior=1e-9, play_mass_cap=math.inf,
+                                      forget=1.0), 4)
     np.testing.assert_allclose(empirical.hearprob_[0], rate, atol=1e-6)
 
 

@@ -34,9 +34,10 @@ Gauvain and Lee's MAP adaptation of HMMs):
   heard) stays out of the likelihood until ``new_ap_rooms`` rooms hold at least
   ``new_ap_readings`` effective readings of it: learned from one or two rooms,
   it tells those rooms apart from a house-wide guess for all the others, and
-  the guess is the learned rooms' level (within one SPHERE recording the gate
-  never opens, even with the oracles always on: a new AP is in effect left
-  out there). Then every room gets the house-wide
+  the guess is the learned rooms' level (with the oracles always on the gate
+  opens within one SPHERE recording: 00007's Study AP, learned, takes a model
+  fitted without it from 1.71 m to 0.80 m there; with the earlier 60 readings it
+  stayed out, 1.13 m). Then every room gets the house-wide
   Gaussian of its readings so far, with the room's own readings blended into
   the mean (worth ``new_ap_prior`` readings for the house-wide mean) and one
   shared standard deviation, so that a room learned early is neither favoured
@@ -92,6 +93,21 @@ FloatArray = NDArray[np.float64]
 HEAR_ROOM_PRIOR = math.inf
 """Default of ``hear_room_prior`` (chosen by cross-validation: ``docs/adaptation.md``
 section 11)."""
+PLAY_MASS_CAP = 10.0
+"""Default of ``play_mass_cap``: a play's readings of a (room, AP) pair are worth about
+4 independent readings on SPHERE (their within-play variance against the spread of
+the play means), 100 counted them ten times over; chosen with :data:`WEAK_WEIGHT` and
+:data:`FORGET` by cross-validation on the sequential protocol (``docs/adaptation.md``
+section 13)."""
+NEW_AP_READINGS = 15.0
+"""Default of ``new_ap_readings``: about two plays' worth of a room at :data:`PLAY_MASS_CAP`
+(8.6 effective readings for a 60-window play), as 60 was at the cap of 100 (37.5)."""
+WEAK_WEIGHT = 3.0
+"""Default of ``weak_weight``: the weak sensors' say in the E-step against the RSS,
+whose likelihood over-states its certainty in a home that is not the training one."""
+FORGET = 0.97
+"""Default of ``forget``: each S1 play scales what was learned before by 0.97, so that
+what is learned on one day fades over the next days' plays."""
 
 _STAT_KEYS = ("mass", "sum", "sumsq", "moves")
 _REF_KEYS = ("ref_startprob", "ref_transmat", "ref_means", "ref_stds", "ref_options")
@@ -119,7 +135,7 @@ class AdaptiveUpdate:
         Default: the model handed to the first :meth:`update`.
     room_prior : float, default 30
         Readings the reference mean of a (room, AP) pair is worth.
-    play_mass_cap : float, default 100
+    play_mass_cap : float, default 10
         Effective readings one play can contribute to a (room, AP) pair at most
         (``n c / (n + c)`` for ``n`` readings); ``math.inf`` counts every reading.
         The same cap applies to the windows of the hearing counts.
@@ -135,9 +151,9 @@ class AdaptiveUpdate:
     new_ap_rooms : int, default 3
         Rooms that must hold ``new_ap_readings`` effective readings of a new AP
         before it enters the model.
-    new_ap_readings : float, default 60
+    new_ap_readings : float, default 15
         See ``new_ap_rooms``.
-    weak_weight : float, default 1
+    weak_weight : float, default 3
         Scale of the weak sensors' log-likelihoods in the E-step; 0 learns from
         the camera windows alone.
     em_iterations : int, default 2
@@ -153,7 +169,7 @@ class AdaptiveUpdate:
         module notes).
     guard_tolerance : float, default 0.05
         Drop in mean log posterior (nats per camera window) the guard lets pass.
-    forget : float, default 1
+    forget : float, default 0.97
         Scale of the accumulated statistics before each play's are added, in (0, 1]
         (1: nothing forgotten).
     gate : bool, default False
@@ -173,19 +189,19 @@ class AdaptiveUpdate:
 
     reference: GaussianHMM | None = None
     room_prior: float = 30.0
-    play_mass_cap: float = 100.0
+    play_mass_cap: float = PLAY_MASS_CAP
     hear_room_prior: float = HEAR_ROOM_PRIOR
     transition_prior: float | None = 1.0
     new_ap_prior: float = 10.0
     new_ap_rooms: int = 3
-    new_ap_readings: float = 60.0
-    weak_weight: float = 1.0
+    new_ap_readings: float = NEW_AP_READINGS
+    weak_weight: float = WEAK_WEIGHT
     em_iterations: int = 2
     offset_prior: float | None = None
     offset_min_dbm: float = -90.0
     guard: bool = False
     guard_tolerance: float = 0.05
-    forget: float = 1.0
+    forget: float = FORGET
     gate: bool = False
     gate_forget: float = 0.9
     name: ClassVar[str] = "adaptive"
