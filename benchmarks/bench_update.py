@@ -4,13 +4,14 @@ Fits a Control model on three SPHERE recordings, cuts the others into the valida
 plays (60 s of 1 s windows, cameras and PIRs as the validation gives them) and times
 the adaptive update over the whole stream with the oracles on in every play, once with
 the update method's defaults and once with the reference options (by default those of
-the build before issue 23: ``play_mass_cap = 100``, no forgetting, no gate), in
+the build before issue 23: ``play_mass_cap = 100``, ``weak_weight = 1``, no forgetting,
+``new_ap_readings = 60``), in
 alternation, ``--repeats`` times each. Printed: the least time per play of each (the
 repeat least disturbed by other work) and their ratio (the target: within 1.5x),
 measured in the same run.
 
     python benchmarks/bench_update.py [--sphere PATH] [--repeats 9]
-        [--reference 'play_mass_cap=100,forget=1,gate=false']
+        [--reference 'play_mass_cap=100,weak_weight=1,forget=1,new_ap_readings=60']
 
 The data folder: --sphere, else $GREENLOC_SPHERE, else <project root>/../shared/sphere.
 """
@@ -32,7 +33,7 @@ from greenloc.observations import Play
 from greenloc.reestimate import PlayEvidence, make_update_method
 
 TARGET_RATIO = 1.5
-REFERENCE = "play_mass_cap=100,forget=1,gate=false"
+REFERENCE = "play_mass_cap=100,weak_weight=1,forget=1,new_ap_readings=60"
 """The adaptive update's defaults before issue 23."""
 
 
