@@ -93,15 +93,17 @@ FloatArray = NDArray[np.float64]
 HEAR_ROOM_PRIOR = math.inf
 """Default of ``hear_room_prior`` (chosen by cross-validation: ``docs/adaptation.md``
 section 11)."""
-PLAY_MASS_CAP = 10.0
-"""Default of ``play_mass_cap``: a play's readings of a (room, AP) pair are worth about
-4 independent readings on SPHERE (their within-play variance against the spread of
-the play means), 100 counted them ten times over; chosen with :data:`WEAK_WEIGHT` and
-:data:`FORGET` by cross-validation on the sequential protocol (``docs/adaptation.md``
-section 13)."""
+PLAY_MASS_CAP = 30.0
+"""Default of ``play_mass_cap``: a 60-window play gives a (room, AP) pair 20 effective
+readings, where the cap of 100 gave it 37.5. On SPHERE a play's readings are worth
+about 4 independent ones (their within-play variance against the spread of the play
+means); caps of 10 and 30 score alike on the sequential protocol, and 30 keeps more of
+what one recording can teach in scenario L. Chosen with :data:`WEAK_WEIGHT` and
+:data:`FORGET` (``docs/adaptation.md`` section 13)."""
 NEW_AP_READINGS = 15.0
-"""Default of ``new_ap_readings``: about two plays' worth of a room at :data:`PLAY_MASS_CAP`
-(8.6 effective readings for a 60-window play), as 60 was at the cap of 100 (37.5)."""
+"""Default of ``new_ap_readings``: with the cap of :data:`PLAY_MASS_CAP`, about one play
+of a room; 60 kept 00007's Study AP out of the model all recording long
+(``docs/adaptation.md`` section 13)."""
 WEAK_WEIGHT = 3.0
 """Default of ``weak_weight``: the weak sensors' say in the E-step against the RSS,
 whose likelihood over-states its certainty in a home that is not the training one."""
@@ -135,7 +137,7 @@ class AdaptiveUpdate:
         Default: the model handed to the first :meth:`update`.
     room_prior : float, default 30
         Readings the reference mean of a (room, AP) pair is worth.
-    play_mass_cap : float, default 10
+    play_mass_cap : float, default 30
         Effective readings one play can contribute to a (room, AP) pair at most
         (``n c / (n + c)`` for ``n`` readings); ``math.inf`` counts every reading.
         The same cap applies to the windows of the hearing counts.
