@@ -19,10 +19,8 @@ The data folder: --sphere, else $GREENLOC_SPHERE, else <project root>/../shared/
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from greenloc.datasets.stream import SequenceStream
@@ -31,19 +29,11 @@ from greenloc.experiments.validation import fit_train, load_validation_data
 from greenloc.hmm import GaussianHMM
 from greenloc.observations import Play
 from greenloc.reestimate import PlayEvidence, make_update_method
+from sphere_data import data_folder
 
 TARGET_RATIO = 1.5
 REFERENCE = "play_mass_cap=100,weak_weight=1,forget=1,new_ap_readings=60"
 """The adaptive update's defaults before issue 23."""
-
-
-def _data_folder(given: str | None) -> Path:
-    if given:
-        return Path(given)
-    env = os.environ.get("GREENLOC_SPHERE")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1].parent / "shared" / "sphere"
 
 
 def _options(text: str) -> dict[str, Any]:
@@ -74,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reference", default=REFERENCE)
     args = parser.parse_args(argv)
     config = ValidationConfig()
-    data = load_validation_data(_data_folder(args.sphere))
+    data = load_validation_data(data_folder(args.sphere))
     train, test = data.sequences[:3], data.sequences[3:]
     start = fit_train(train, len(data.locations), config)
     stream = SequenceStream(test, config.play_windows, data.coords_m,

@@ -19,7 +19,6 @@ The data folder: --sphere, else $GREENLOC_SPHERE, else <project root>/../shared/
 from __future__ import annotations
 
 import argparse
-import os
 import resource
 import sys
 import tempfile
@@ -34,21 +33,13 @@ from greenloc.experiments.validation import (
     scenario_config,
     validation_notes,
 )
+from sphere_data import data_folder
 
 TARGET_S = 120.0
 
 
 def _max_rss_mb(who: int) -> float:
     return resource.getrusage(who).ru_maxrss / 1024.0  # Linux reports KiB
-
-
-def _data_folder(given: str | None) -> Path:
-    if given:
-        return Path(given)
-    env = os.environ.get("GREENLOC_SPHERE")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1].parent / "shared" / "sphere"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         runs=args.runs, duty_cycles=not args.no_duty_cycles))
     workers = args.workers or default_workers()
     start = time.perf_counter()
-    data = load_validation_data(_data_folder(args.sphere))
+    data = load_validation_data(data_folder(args.sphere))
     load_s = time.perf_counter() - start
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
