@@ -390,3 +390,33 @@ def test_evidence_score_rewards_the_model_that_forecasts_the_oracles() -> None:
 def test_bad_forgetting(options: dict[str, float]) -> None:
     with pytest.raises(GreenlocError, match="forget"):
         AdaptiveUpdate(**options)  # type: ignore[arg-type]
+
+
+def test_forget_every_play_lets_a_lesson_fade_while_the_oracles_are_off() -> None:
+    from greenloc.localiser import AdaptiveLocaliser
+
+    rng = np.random.default_rng(15)
+    ref = _three_rooms()
+    coords = np.array([[0.0], [5.0], [10.0]])
+    ev = _play(rng, ref.means_ + 6.0, 0)
+    learned: dict[str, list[float]] = {}
+    for every in ("s1-play", "play"):
+        loc = AdaptiveLocaliser(ref, coords, method=AdaptiveUpdate(forget=0.5,
+                                                                   forget_every=every))
+        loc.process(ev.rss_dbm, oracles_on=True, oracle_states=ev.oracle_states)
+        shifts = [float(loc.model.means_[0, 0] - ref.means_[0, 0])]
+        for _ in range(3):  # S2 plays: nothing learned
+            loc.process(ev.rss_dbm, oracles_on=False)
+            shifts.append(float(loc.model.means_[0, 0] - ref.means_[0, 0]))
+        learned[every] = shifts
+    kept, faded = learned["s1-play"], learned["play"]
+    assert kept[0] == faded[0] > 1.0
+    assert kept[1:] == [kept[0]] * 3  # counted in S1 plays: the lesson stays
+    assert faded[0] > faded[1] > faded[2] > faded[3] > 0.0  # counted in plays: it fades
+    state = loc.method.get_state()
+    restored = AdaptiveUpdate(forget=0.5, forget_every="play")
+    restored.set_state(state)
+    assert _same_model(restored.current_model(), loc.model)
+    assert AdaptiveUpdate().elapse(ref) is ref  # nothing learned yet: unchanged
+    with pytest.raises(GreenlocError, match="forget_every"):
+        AdaptiveUpdate(forget_every="day")

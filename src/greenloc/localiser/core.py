@@ -183,6 +183,8 @@ class AdaptiveLocaliser:
           cameras' labels and the weak evidence ignored; if any step is corrected,
           the update method then learns from the corrected steps alone (hard labels,
           no weak evidence): a correction costs no oracle energy.
+        * A play the method learns nothing from is handed to the method's ``elapse``
+          when it has one (a method that forgets over time).
 
         Parameters
         ----------
@@ -225,6 +227,10 @@ class AdaptiveLocaliser:
             self.model = self.method.update(self.model, PlayEvidence(x, labels, weak))
         elif n_corrected:
             self.model = self.method.update(self.model, PlayEvidence(x, corrected, None))
+        else:  # a play the method does not learn from: one that forgets over time may
+            elapse = getattr(self.method, "elapse", None)
+            if elapse is not None:
+                self.model = elapse(self.model)
         self.error_prev = error_t
         self.plays_done += 1
         return PlayOutcome(predicted=predicted, predicted_rss=pred_rss, posterior=posterior,

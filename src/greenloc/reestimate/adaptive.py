@@ -117,6 +117,8 @@ _STATE_KEYS = frozenset(_STAT_KEYS + _REF_KEYS)
 _HEAR_KEY = "ref_hearprob"
 """The reference's hearing probabilities: in the state when it has them
 (``missing="hear"``), ``ref_options`` then holding its ``hear_prior`` too."""
+FORGET_EVERY = ("s1-play", "play")
+"""What ``forget`` counts: the plays learned from, or every play."""
 _GATE_KEY = "gate_score"
 """The gate's summed score difference, in the state (a state written before the gate
 existed loads with 0)."""
@@ -174,6 +176,9 @@ class AdaptiveUpdate:
     forget : float, default 0.97
         Scale of the accumulated statistics before each play's are added, in (0, 1]
         (1: nothing forgotten).
+    forget_every : {"s1-play", "play"}, default "s1-play"
+        What the forgetting counts: the plays learned from, or every play (the
+        localiser calls :meth:`elapse` after a play it does not learn from).
     gate : bool, default False
         Use the reference instead of the adapted model while the adapted model
         forecasts the oracle evidence worse (see the module notes).
@@ -204,6 +209,7 @@ class AdaptiveUpdate:
     guard: bool = False
     guard_tolerance: float = 0.05
     forget: float = FORGET
+    forget_every: str = "s1-play"
     gate: bool = False
     gate_forget: float = 0.9
     name: ClassVar[str] = "adaptive"
@@ -232,6 +238,9 @@ class AdaptiveUpdate:
                 raise GreenlocError(f"{what} must be finite and >= 0, got {maybe!r}")
         if not 0 < self.forget <= 1:
             raise GreenlocError(f"forget must be in (0, 1], got {self.forget!r}")
+        if self.forget_every not in FORGET_EVERY:
+            raise GreenlocError(f"forget_every must be one of {', '.join(FORGET_EVERY)}, got "
+                                f"{self.forget_every!r}")
         if not 0 <= self.gate_forget <= 1:
             raise GreenlocError(f"gate_forget must be in [0, 1], got {self.gate_forget!r}")
         if not isinstance(self.new_ap_rooms, int) or self.new_ap_rooms < 1:
@@ -273,6 +282,15 @@ class AdaptiveUpdate:
                 self._stats = stats
                 return self._served(candidate)
         return self._served(model)
+
+    def elapse(self, model: GaussianHMM) -> GaussianHMM:
+        """The model after a play it did not learn from: with ``forget_every = "play"``
+        the statistics are scaled by ``forget`` and the model rebuilt from them;
+        otherwise (or before any update) ``model`` itself."""
+        if self.forget_every != "play" or not self._stats or self.forget == 1:
+            return model
+        self._stats = {k: v * self.forget for k, v in self._stats.items()}
+        return self._served(self._build(self._stats))
 
     def _served(self, adapted: GaussianHMM) -> GaussianHMM:
         """The model the localiser uses: ``adapted``, or with the gate closed the

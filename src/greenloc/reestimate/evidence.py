@@ -49,7 +49,12 @@ class PlayEvidence:
 
 
 class UpdateMethod(Protocol):
-    """Re-estimates a model from one play's oracle evidence."""
+    """Re-estimates a model from one play's oracle evidence.
+
+    A method that forgets over time may also define ``elapse(model) -> GaussianHMM``:
+    the localiser calls it after a play it does not learn from (the adaptive update's
+    ``forget_every = "play"``).
+    """
 
     name: ClassVar[str]
 
