@@ -47,7 +47,9 @@ Gauvain and Lee's MAP adaptation of HMMs):
   model), so that it reaches rooms no oracle covers: the model of a device or
   gain change. Off by default: on the SPHERE recordings the differences between
   recordings are room-specific, not shared.
-* **Forgetting** (``forget``): before each play's statistics are added, those
+* **Forgetting** (``forget``): at every play (``forget_every = "play"``; the
+  localiser hands a play it learns nothing from to :meth:`AdaptiveUpdate.elapse`)
+  or only before each S1 play's statistics are added (``"s1-play"``), those
   accumulated so far are scaled by ``forget`` (1: kept whole), so that the
   adapted model follows the home as it is now (a new day, a new person) and the
   reference keeps a share of at least ``room_prior / (room_prior + cap / (1 -
@@ -108,8 +110,8 @@ WEAK_WEIGHT = 3.0
 """Default of ``weak_weight``: the weak sensors' say in the E-step against the RSS,
 whose likelihood over-states its certainty in a home that is not the training one."""
 FORGET = 0.97
-"""Default of ``forget``: each S1 play scales what was learned before by 0.97, so that
-what is learned on one day fades over the next days' plays."""
+"""Default of ``forget``: each play scales what was learned before by 0.97, so that what
+is learned on one day fades over the next days' plays."""
 
 _STAT_KEYS = ("mass", "sum", "sumsq", "moves")
 _REF_KEYS = ("ref_startprob", "ref_transmat", "ref_means", "ref_stds", "ref_options")
@@ -117,8 +119,10 @@ _STATE_KEYS = frozenset(_STAT_KEYS + _REF_KEYS)
 _HEAR_KEY = "ref_hearprob"
 """The reference's hearing probabilities: in the state when it has them
 (``missing="hear"``), ``ref_options`` then holding its ``hear_prior`` too."""
-FORGET_EVERY = ("s1-play", "play")
-"""What ``forget`` counts: the plays learned from, or every play."""
+FORGET_EVERY = ("play", "s1-play")
+"""What ``forget`` counts: every play (the default: what one play taught fades while
+the oracles are off, as a home changes with time, not with oracle use), or only the
+plays learned from."""
 _GATE_KEY = "gate_score"
 """The gate's summed score difference, in the state (a state written before the gate
 existed loads with 0)."""
@@ -176,7 +180,7 @@ class AdaptiveUpdate:
     forget : float, default 0.97
         Scale of the accumulated statistics before each play's are added, in (0, 1]
         (1: nothing forgotten).
-    forget_every : {"s1-play", "play"}, default "s1-play"
+    forget_every : {"play", "s1-play"}, default "play"
         What the forgetting counts: the plays learned from, or every play (the
         localiser calls :meth:`elapse` after a play it does not learn from).
     gate : bool, default False
@@ -209,7 +213,7 @@ class AdaptiveUpdate:
     guard: bool = False
     guard_tolerance: float = 0.05
     forget: float = FORGET
-    forget_every: str = "s1-play"
+    forget_every: str = FORGET_EVERY[0]
     gate: bool = False
     gate_forget: float = 0.9
     name: ClassVar[str] = "adaptive"
