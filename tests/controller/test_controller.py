@@ -108,12 +108,16 @@ def test_corrections_in_s2_are_learned_alone_and_the_play_stays_s2(method: str) 
     expected = twin.method.update(twin.model, PlayEvidence(RSS, CORRECTED, None))
     assert_same_model(loc.model, expected)
     assert np.abs(loc.model.means_ - twin.model.means_).max() > 0.1  # it learned
-    # no correction: an S2 play learns nothing
-    before = loc.model.copy()
+    # no correction: an S2 play learns nothing; a method that forgets with time
+    # (the adaptive update's default) only lets what it learned fade
+    twin = loc.copy()
+    elapse = getattr(twin.method, "elapse", None)
+    faded = twin.model if elapse is None else elapse(twin.model)
     quiet = sensing_step(loc, RSS, state=S2, action=A2, oracle_states=CAMERAS,
                          corrected_states=np.full(5, NO_LABEL))
     assert quiet.outcome.n_corrected_learned == 0
-    assert_same_model(loc.model, before)
+    assert_same_model(loc.model, faded)
+    assert (method == "adaptive") == (elapse is not None)
 
 
 @given(st.lists(st.integers(-1, 1), min_size=5, max_size=5),
