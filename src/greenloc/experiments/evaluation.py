@@ -227,12 +227,12 @@ def score_episode(infos: Sequence[Mapping[str, Any]], source: PlaySource,
         row["err_reinforced_m"] = mean_distance_m(distances_m, info["predicted"], truth)
         row["err_reinforced_rss_m"] = mean_distance_m(distances_m, info["predicted_rss"], truth)
         if references is not None and references.accuracy:
-            row["acc_reinforced"] = room_accuracy(np.asarray(info["predicted"]), truth)
-            row["acc_reinforced_rss"] = room_accuracy(np.asarray(info["predicted_rss"]), truth)
-        if references is not None and references.room_kinds is not None:
             for column in SYSTEM_ACCURACY:
-                row.update(accuracy_by_kind(np.asarray(info[_PREDICTION[column]]), truth,
-                                            references.room_kinds, column))
+                predicted = np.asarray(info[_PREDICTION[column]])
+                row[column] = room_accuracy(predicted, truth)
+                if references.room_kinds is not None:
+                    row.update(accuracy_by_kind(predicted, truth, references.room_kinds,
+                                                column))
         if references is not None:
             row.update(references.of_play(int(info["play"])))
         else:
