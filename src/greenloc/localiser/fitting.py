@@ -482,8 +482,8 @@ def _with_stays(recordings: Sequence[_Recording], n_states: int) -> list[_Record
     for r in recordings:
         stay = bracketed(r.weak, r.hard)
         extend = (stay != NO_LABEL) & holds[np.maximum(stay, 0)] & (not r.labelled)
-        out.append(replace(r, weak=np.where(extend, stay, r.weak).astype(np.int64),
-                           reported=r.reported) if extend.any() else r)
+        out.append(replace(r, weak=np.where(extend, stay, r.weak).astype(np.int64))
+                   if extend.any() else r)
     return out
 
 
