@@ -1039,3 +1039,118 @@ def test_run_interrupted_says_it_saved_nothing(house: tuple[Path, Path], tmp_pat
     assert result.stderr == ("greenloc: interrupted; run saves nothing before it finishes (it "
                              "does not resume): run the same command again to start over\n")
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------- issue 25: model folders
+
+
+@pytest.mark.parametrize(("key", "value"), [("window_seconds", 0.5), ("play_seconds", 30.0)])
+def test_a_model_fitted_at_other_window_or_play_lengths_is_refused(
+        house: tuple[Path, Path], tmp_path: Path, key: str, value: float) -> None:
+    import tomllib
+
+    home, model = house
+    fitted_at = tomllib.loads((model / "model.toml").read_text())["model"]
+    assert (fitted_at["window_seconds"], fitted_at["play_seconds"]) == (1.0, 60.0)
+    dep = home / "deployment.toml"
+    dep.write_text(dep.read_text().replace(f"{key} = {fitted_at[key]}", f"{key} = {value}", 1))
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out),
+           f"{model / 'model.toml'}: the model was fitted at [model] {key} = "
+           f"{fitted_at[key]!r}, the deployment's [timing] has {key} = {value!r}: fit it for "
+           "this deployment's timing")
+    assert not out.exists()
+
+
+def test_a_model_toml_without_timing_is_read_as_before(house: tuple[Path, Path],
+                                                        tmp_path: Path) -> None:
+    """A folder written before model.toml recorded the timing holds nothing to check."""
+    home, model = house
+    info = model / "model.toml"
+    info.write_text("".join(line for line in info.read_text().splitlines(keepends=True)
+                            if not line.startswith(("window_seconds", "play_seconds"))))
+    assert _run_model(home, model, tmp_path / "out").exit_code == 0
+
+
+def _without_table(path: Path, table: str) -> None:
+    """Remove ``[table]`` (its header and keys, up to the next table) from a TOML file."""
+    lines, keep, out = path.read_text().splitlines(keepends=True), True, []
+    for line in lines:
+        if line.startswith("["):
+            keep = line.strip() != f"[{table}]"
+        if keep:
+            out.append(line)
+    path.write_text("".join(out))
+
+
+def test_a_fit_setting_is_checked_against_the_state_file_without_settings(
+        house: tuple[Path, Path], tmp_path: Path) -> None:
+    import tomllib
+
+    home, model = house
+    _without_table(model / "model.toml", "settings")
+    assert "settings" not in tomllib.loads((model / "model.toml").read_text())
+    dep = home / "deployment.toml"
+    plain = dep.read_text()
+    dep.write_text(plain + "\n[controller]\nmin_std_db = 2.0\n")
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out),
+           f"{dep}: [controller]: min_std_db = 2.0, but the model in {model} was fitted with "
+           "min_std_db = 1.0; a fit setting cannot change a fitted model: fit it again, or "
+           "remove the key")
+    assert not out.exists()
+    dep.write_text(plain)
+    assert _run_model(home, model, out).exit_code == 0
+    ran = tomllib.loads((out / "config.toml").read_text())["run"]
+    assert ran["min_std_db"] == 1.0
+
+
+def test_settings_that_contradict_the_state_file_are_refused(house: tuple[Path, Path],
+                                                              tmp_path: Path) -> None:
+    home, model = house
+    info = model / "model.toml"
+    info.write_text(info.read_text().replace("min_std_db = 1.0", "min_std_db = 2.0", 1))
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out),
+           f"{info}: [settings] min_std_db = 2.0, but {model / 'localiser.npz'} was fitted at "
+           "min_std_db = 1.0: the folder was edited or mixed from two fits; fit the model again")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("old", "new", "line"), [
+    ("locations = [", "locations = 5\nold_locations = [",
+     "[model] locations must be a list of names, got 5; fit the model again"),
+    ("access_points = [", "access_points = [1, 2]\nold_access_points = [",
+     "[model] access_points must be a list of names, got [1, 2]; fit the model again"),
+    ("window_seconds = 1.0", 'window_seconds = "1"',
+     "[model] window_seconds must be a number of seconds, got '1'; fit the model again"),
+    ("[settings]", "[old_settings]",
+     "[settings] must be a table, got 3; fit the model again"),
+])
+def test_a_hand_edited_model_toml_is_one_line(house: tuple[Path, Path], tmp_path: Path,
+                                              old: str, new: str, line: str) -> None:
+    home, model = house
+    info = model / "model.toml"
+    text = info.read_text()
+    assert old in text
+    top = "settings = 3\n" if old == "[settings]" else ""
+    info.write_text(top + text.replace(old, new, 1))
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out), f"{info}: {line}")
+    assert not out.exists()
+
+
+def test_a_weak_table_that_is_an_npz_archive_is_refused(house: tuple[Path, Path],
+                                                        tmp_path: Path) -> None:
+    import numpy as np
+
+    home, model = house
+    weak = model / "weak_table.npy"
+    table = np.load(weak)
+    with weak.open("wb") as fh:
+        np.savez(fh, table=table)
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out),
+           f"{weak}: an .npz archive, not one table (the weak sensors' table is one .npy "
+           "array); fit the model again")
+    assert not out.exists()

@@ -59,7 +59,7 @@ from greenloc.localiser import (
     save_model_folder,
 )
 from greenloc.localiser.bootstrap import BootstrapEvidence, BootstrapRule, covered_locations
-from greenloc.localiser.folder import evidence_info, fit_info, oracles_info
+from greenloc.localiser.folder import evidence_info, fit_info, oracles_info, timing_info
 from greenloc.observations import NO_LABEL
 from greenloc.records import RUN, RUN_WINDOWS
 from greenloc.reestimate import UPDATE_METHODS, make_update_method
@@ -124,10 +124,13 @@ def load_model(model_dir: str | Path, deployment: Deployment, settings: Settings
     The fit settings (``min_std_db``, ``smoothing``, ``weak_model``,
     ``weak_hit_prob``) cannot apply to a model already fitted: one that the
     deployment's ``[controller]`` sets to another value than the model was fitted
-    with is refused."""
+    with is refused, as is a deployment whose ``[timing]`` differs from the window and
+    play lengths the model was fitted at."""
+    timing = deployment.timing
     folder = load_model_folder(model_dir, locations=deployment.locations,
                                ap_names=deployment.ap_names, coords_m=deployment.coords_m,
-                               oracles=deployment.oracle_info)
+                               oracles=deployment.oracle_info,
+                               timing=(timing.window_seconds, timing.play_seconds))
     return start_from(folder, settings, deployment.controller,
                       f"{deployment_file}: [controller]", model_dir)
 
@@ -176,6 +179,8 @@ def fit_command(deployment_file: str | Path, train_dirs: Sequence[str | Path],
     info = {"model": {"deployment": deployment.name, "locations": list(deployment.locations),
                       "access_points": list(deployment.ap_names),
                       "oracles": oracles_info(deployment.oracle_info),
+                      **timing_info(deployment.timing.window_seconds,
+                                    deployment.timing.play_seconds),
                       "train": [str(p) for p in train_dirs]},
             "settings": _settings_doc(settings)}
     model = fit_model(deployment, train, settings, info)

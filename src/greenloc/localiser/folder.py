@@ -3,14 +3,19 @@
 A model folder holds ``localiser.npz`` (the localiser's state file,
 :func:`~greenloc.localiser.state.save_state`), ``weak_table.npy`` (the weak
 sensors' observation model, when there is one) and ``model.toml`` (the
-locations and access points it was fitted for, where from, the settings).
+locations and access points it was fitted for, the window and play lengths it was
+fitted at, where from, the settings).
 :func:`load_model_folder` reads it whole and checks it against the deployment
 that is to use it: the same locations in the same order, the same access points,
-the same coordinates, the same oracles (when ``model.toml`` lists them: folders
-written before it did are read without that check), a state file whose every field
+the same coordinates, the same oracles and the same window and play lengths (when
+``model.toml`` records them: folders written before it did are read without that
+check, as nothing in them says what they were fitted at), a state file whose every field
 is valid (:func:`~greenloc.localiser.state.load_state`), and a weak table present
 when ``model.toml`` says there is one, of the right shape, of finite
-log-probabilities whose columns sum to one.
+log-probabilities whose columns sum to one. The variance floor ``min_std_db`` the
+state file holds is the one the model was fitted at: ``[settings]`` must not say
+another, and one without it gets it from the state file (what the drivers record as
+what ran).
 """
 
 from __future__ import annotations
@@ -103,6 +108,16 @@ def evidence_info(locations: Sequence[str], evidence: Sequence[LocationEvidence]
     return entries
 
 
+TIMING_KEYS = ("window_seconds", "play_seconds")
+"""The ``[model]`` keys of the window and play lengths (s) a model was fitted at."""
+
+
+def timing_info(window_seconds: float, play_seconds: float) -> dict[str, float]:
+    """The ``[model]`` entries of ``model.toml`` for a fit at ``window_seconds`` windows
+    and ``play_seconds`` plays (the deployment's ``[timing]``)."""
+    return {"window_seconds": float(window_seconds), "play_seconds": float(play_seconds)}
+
+
 def fit_info(model: GaussianHMM) -> dict[str, float]:
     """The ``[model.fit]`` table of ``model.toml``: the transition smoothing, hearing
     prior and variance prior ``model`` was fitted with (the fit from labels and the
@@ -113,9 +128,11 @@ def fit_info(model: GaussianHMM) -> dict[str, float]:
 
 def load_model_folder(model_dir: str | Path, *, locations: Sequence[str],
                       ap_names: Sequence[str], coords_m: ArrayLike | None = None,
-                      oracles: Sequence[OracleInfo] | None = None) -> ModelFolder:
+                      oracles: Sequence[OracleInfo] | None = None,
+                      timing: tuple[float, float] | None = None) -> ModelFolder:
     """Read a model folder for a deployment of ``locations`` and ``ap_names`` (and
-    ``coords_m`` and ``oracles``, when given), refusing one fitted for anything else."""
+    ``coords_m``, ``oracles`` and ``timing``, its ``(window_seconds, play_seconds)``,
+    when given), refusing one fitted for anything else."""
     base = Path(model_dir)
     if not base.is_dir():
         raise GreenlocError(f"{base}: model folder not found (write one with greenloc fit)")
@@ -124,6 +141,8 @@ def load_model_folder(model_dir: str | Path, *, locations: Sequence[str],
     _check_names(base, info, "access_points", ap_names)
     if oracles is not None:
         _check_oracles(base, info, oracles)
+    if timing is not None:
+        _check_timing(base, info, timing)
     localiser = load_state(base / STATE_FILE).localiser
     if localiser.n_states != len(locations) or localiser.model.n_aps != len(ap_names):
         raise GreenlocError(
@@ -137,7 +156,7 @@ def load_model_folder(model_dir: str | Path, *, locations: Sequence[str],
             raise GreenlocError(f"{base / STATE_FILE}: the model's location coordinates "
                                 "differ from the deployment's; fit it for this deployment")
     weak = _read_weak_table(base, info, len(locations))
-    return ModelFolder(localiser, weak, info)
+    return ModelFolder(localiser, weak, _with_fitted_floor(base, info, localiser))
 
 
 def _read_info(path: Path) -> dict[str, Any]:
@@ -159,6 +178,9 @@ def _check_names(base: Path, info: Mapping[str, Any], key: str,
     if got is None:
         raise GreenlocError(f"{base / MODEL_INFO_FILE}: [model] lacks {key}; fit the model "
                             "again")
+    if not isinstance(got, list) or not all(isinstance(n, str) for n in got):
+        raise GreenlocError(f"{base / MODEL_INFO_FILE}: [model] {key} must be a list of "
+                            f"names, got {got!r}; fit the model again")
     if list(got) != list(expected):
         what = key.replace("_", " ")
         if sorted(map(str, got)) == sorted(expected):
@@ -191,6 +213,40 @@ def _check_oracles(base: Path, info: Mapping[str, Any], oracles: Sequence[Oracle
                             "this deployment")
 
 
+def _check_timing(base: Path, info: Mapping[str, Any], timing: tuple[float, float]) -> None:
+    """The deployment's ``[timing]`` against the lengths the model was fitted at (a
+    model fitted at 1 s windows decodes 0.5 s windows with the wrong transitions)."""
+    for key, expected in zip(TIMING_KEYS, timing, strict=True):
+        got = info["model"].get(key)
+        if got is None:
+            continue  # a folder written before model.toml recorded the timing
+        if isinstance(got, bool) or not isinstance(got, int | float):
+            raise GreenlocError(f"{base / MODEL_INFO_FILE}: [model] {key} must be a number "
+                                f"of seconds, got {got!r}; fit the model again")
+        if float(got) != float(expected):
+            raise GreenlocError(f"{base / MODEL_INFO_FILE}: the model was fitted at [model] "
+                                f"{key} = {float(got)!r}, the deployment's [timing] has "
+                                f"{key} = {float(expected)!r}: fit it for this deployment's "
+                                "timing")
+
+
+def _with_fitted_floor(base: Path, info: dict[str, Any], localiser: AdaptiveLocaliser
+                       ) -> dict[str, Any]:
+    """``info`` whose ``[settings] min_std_db`` is the variance floor the state file
+    holds (added where ``[settings]`` lacks it); one that says another is refused."""
+    floor = localiser.model.min_std_db
+    settings = info.get("settings", {})
+    if not isinstance(settings, Mapping):
+        raise GreenlocError(f"{base / MODEL_INFO_FILE}: [settings] must be a table, got "
+                            f"{settings!r}; fit the model again")
+    said = settings.get("min_std_db", floor)
+    if isinstance(said, bool) or not isinstance(said, int | float) or float(said) != floor:
+        raise GreenlocError(f"{base / MODEL_INFO_FILE}: [settings] min_std_db = {said!r}, but "
+                            f"{base / STATE_FILE} was fitted at min_std_db = {floor!r}: the "
+                            "folder was edited or mixed from two fits; fit the model again")
+    return {**info, "settings": {**settings, "min_std_db": floor}}
+
+
 def _read_weak_table(base: Path, info: Mapping[str, Any], n_states: int) -> FloatArray | None:
     path = base / WEAK_TABLE_FILE
     expected = info["model"].get("weak_table")
@@ -205,6 +261,10 @@ def _read_weak_table(base: Path, info: Mapping[str, Any], n_states: int) -> Floa
         table = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
         raise GreenlocError(f"{path}: not a readable table ({exc})") from None
+    if not isinstance(table, np.ndarray):
+        table.close()
+        raise GreenlocError(f"{path}: an .npz archive, not one table (the weak sensors' "
+                            "table is one .npy array); fit the model again")
     if table.shape != (n_states, n_states) or table.dtype.kind != "f":
         raise GreenlocError(f"{path}: the weak sensors' table must be ({n_states}, {n_states}) "
                             f"log-probabilities, got shape {table.shape} of {table.dtype}")
