@@ -14,7 +14,13 @@ import pytest
 from greenloc.datasets.deployment import Actuator, write_deployment
 from greenloc.energy import deployment_energy_model, oracle_energy_j
 from greenloc.errors import GreenlocError
-from greenloc.live.actuators import Booking, Switchboard, build_switches, share_energy
+from greenloc.live.actuators import (
+    Booking,
+    Switchboard,
+    build_switches,
+    service_topics,
+    share_energy,
+)
 from greenloc.live.config import live_config
 from greenloc.live.stats import Stats
 from tests.live import synth
@@ -218,3 +224,107 @@ def test_serve_refuses_a_camera_switched_two_ways_before_writing(home: dict[str,
         read_setup(path, home["model"])
     assert str(info.value).startswith(f"{path}: [[oracles]]: the oracles of Frigate camera")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]
+
+
+def _plug(command: str, state: str) -> Actuator:
+    return Actuator("switch", command, "ON", "OFF", state, "ON", "OFF", "")
+
+
+def _refused(actuators: dict[str, Actuator], live: dict[str, Any] | None = None,
+             door: bool = False) -> str:
+    dep = synth.deployment(door=door, actuators=actuators)
+    dep = replace(dep, live={**dep.live, **(live or {})})
+    with pytest.raises(GreenlocError) as info:
+        build_switches(live_config(dep), dep, "deployment.toml: [[oracles]]")
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("deployment.toml: [[oracles]]: "), text
+    return text
+
+
+def test_no_topic_is_one_switchs_command_and_anothers_state() -> None:
+    text = _refused({"camera:kitchen": _plug("cmnd/a/POWER", "stat/a/POWER"),
+                     "camera:living": _plug("stat/a/POWER", "stat/b/POWER")})
+    assert "oracle camera:living: actuator command_topic: command topic 'stat/a/POWER' is " \
+        "also the state topic of oracle camera:kitchen: actuator state_topic" in text
+    # a plug's command on a Frigate camera's state topic, and the reverse
+    text = _refused({"camera:living": _plug("frigate/kitchen_cam/detect/state", "stat/b/POWER")})
+    assert "command topic 'frigate/kitchen_cam/detect/state'" in text
+    assert "Frigate camera 'kitchen_cam'" in text and "[live] detect_state_topic" in text
+    text = _refused({"camera:living": _plug("cmnd/b/POWER", "frigate/kitchen_cam/detect/set")})
+    assert "state topic 'frigate/kitchen_cam/detect/set' is also the command topic" in text
+    # two switches' commands on one topic (a plug and a Frigate camera), two states on one
+    assert "two switches' command" in _refused(
+        {"camera:living": _plug("frigate/kitchen_cam/detect/set", "stat/b/POWER")})
+    assert "used by two switches" in _refused(
+        {"camera:kitchen": _plug("cmnd/a/POWER", "stat/x/POWER"),
+         "camera:living": _plug("cmnd/b/POWER", "stat/x/POWER")})
+    # Frigate's templates made to collide
+    text = _refused({"camera:living": Actuator("frigate_camera")},
+                    {"detect_state_topic": "f/{camera}/living_cam",
+                     "enabled_topic": "f/kitchen_cam/{camera}"})
+    assert "Frigate camera 'living_cam' (camera:living, actuator 'frigate_camera', [live] " \
+        "enabled_topic): command topic 'f/kitchen_cam/living_cam' is also the state topic " \
+        "of Frigate camera 'kitchen_cam'" in text
+
+
+@pytest.mark.parametrize(("topic", "purpose"), [
+    ("greenloc/status", "the service's status topic"),
+    ("greenloc/irk:0a1b2c3d/play", "play topic of a device"),
+    ("greenloc/other/location", "location topic of a device"),
+    ("greenloc/x/stats", "stats topic"),
+    ("greenloc/x/presence", "presence topic"),
+    ("greenloc/anyone/teach", "its teach messages (greenloc/+/teach)"),
+    ("homeassistant/switch/plug/config", "discovery prefix"),
+    ("homeassistant", "discovery prefix"),
+    ("frigate/events", "its camera messages"),
+    ("espresense/devices/someone/kitchen-node", "its rss messages (espresense/devices/+/+)"),
+    ("home/pir/anything", "its pir messages (home/pir/+)"),
+    ("greenloc/clock", "its clock messages"),
+])
+@pytest.mark.parametrize("role", ["command", "state"])
+def test_no_switch_topic_is_one_the_service_uses_otherwise(topic: str, purpose: str,
+                                                           role: str) -> None:
+    plug = _plug(topic, "stat/b/POWER") if role == "command" else _plug("cmnd/b/POWER", topic)
+    text = _refused({"camera:living": plug})
+    assert f"oracle camera:living: actuator {role}_topic: {role} topic {topic!r} is " in text
+    assert purpose in text, text
+
+
+def test_switch_topics_follow_the_live_templates() -> None:
+    # the door contact's topic (Zigbee2MQTT), a moved base topic and discovery prefix
+    assert "its door messages (zigbee2mqtt/front_door)" in _refused(
+        {"camera:living": _plug("cmnd/b/POWER", "zigbee2mqtt/front_door")}, door=True)
+    assert "the service's status topic" in _refused(
+        {"camera:living": _plug("home/gl/status", "stat/b/POWER")}, {"base_topic": "home/gl"})
+    assert "discovery prefix" in _refused(
+        {"camera:living": _plug("cmnd/b/POWER", "ha/x")}, {"discovery_prefix": "ha"})
+    # a Frigate state template that lands on the RSS topics
+    assert "[live] detect_state_topic" in _refused(
+        {}, {"detect_state_topic": "espresense/devices/{camera}/x"})
+    # other plugs of Zigbee2MQTT beside a door contact are fine, as are the defaults
+    dep = synth.deployment(door=True, actuators={"camera:living": ZIGBEE})
+    assert len(build_switches(live_config(dep), dep)) == 2
+    assert "greenloc/+/teach" in [f for f, _ in service_topics(live_config(dep), dep)]
+
+
+def test_serve_and_replay_refuse_a_switch_answering_for_another_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from greenloc.cli import main
+    from tests.live.conftest import free_port
+    dep = synth.deployment(actuators={"camera:kitchen": _plug("cmnd/a/POWER", "stat/a/POWER"),
+                                      "camera:living": _plug("stat/a/POWER", "stat/b/POWER")})
+    path = write_deployment(dep, tmp_path / "deployment.toml")
+    url = f"mqtt://127.0.0.1:{free_port()}"  # no broker at all: refused before connecting
+    for args in (["serve", "--model", str(home["model"]), "--state", str(tmp_path / "state"),
+                  "--device", synth.DEVICE],
+                 ["replay", "--recording", str(home["recording"]), "--device", synth.DEVICE]):
+        result = CliRunner().invoke(main, [*args, "--deployment", str(path), "--broker", url,
+                                           "--insecure"])
+        assert result.exit_code == 2, result.output
+        lines = result.output.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"greenloc: error: {path}: [[oracles]]: "
+                                                       "oracle camera:living: actuator "
+                                                       "command_topic"), result.output
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]

@@ -31,9 +31,10 @@ from typing import Any
 from greenloc.datasets.deployment import Deployment
 from greenloc.energy import EnergyModel, oracle_energy_j
 from greenloc.errors import GreenlocError
+from greenloc.live.adapters import Inbox
 from greenloc.live.config import SAFE_STATES, LiveConfig, camera_oracles
 from greenloc.live.stats import Stats
-from greenloc.live.topics import Template
+from greenloc.live.topics import DeviceFilter, Template, filter_matches
 
 Publish = Callable[..., None]
 
@@ -113,6 +114,55 @@ def _safe(config: LiveConfig, oracles: list[str]) -> str:
     return next((s for s in SAFE_STATES if s in states), "on")
 
 
+SERVICE_WRITES = ("location", "play", "stats", "presence")
+"""The leaves of ``<base>/<device>/...`` the service publishes (``teach`` it reads)."""
+
+
+def service_topics(config: LiveConfig, deployment: Deployment) -> list[tuple[str, str]]:
+    """(topic filter, what for) of every topic the service reads or writes besides the
+    switches': its adapters' subscriptions (any device, the replay clock included), its
+    status, its devices' topics and Home Assistant's discovery."""
+    inbox = Inbox(config, deployment, "payload", DeviceFilter(("*",)))
+    reads = [(f, f"a topic the service reads for its {a.kind} messages ({f})")
+             for a in inbox.adapters for f in a.subscriptions()]
+    writes = [(config.topic("status"), "the service's status topic"),
+              *((config.topic("+", leaf), f"the service's {leaf} topic of a device "
+                 f"({config.topic('<device>', leaf)})") for leaf in SERVICE_WRITES),
+              (f"{config.discovery_prefix}/#", "under Home Assistant's discovery prefix "
+               f"({config.discovery_prefix}/#)")]
+    return reads + writes
+
+
+_FRIGATE_KEYS = {"frigate_detect": ("detect_topic", "detect_state_topic"),
+                 "frigate_camera": ("enabled_topic", "enabled_state_topic")}
+"""The ``[live]`` keys of a Frigate switch's command and state topics."""
+
+_Use = tuple[str, str, str]
+"""(topic, "command" or "state", which switch's key names it), for the checks."""
+
+
+def _check_topics(uses: list[_Use], reserved: list[tuple[str, str]], where: str) -> None:
+    """No topic is two switches' (or one's command and another's state), none is one the
+    service reads or writes for another purpose."""
+    for i, (topic, role, what) in enumerate(uses):
+        for other_topic, other_role, other in uses[:i]:
+            if topic != other_topic:
+                continue
+            if role == other_role == "state":
+                raise GreenlocError(f"{where}: {what}: state topic {topic!r} is used by two "
+                                    f"switches (also {other}); give each its own")
+            both = "command" if role == other_role else "command and state"
+            raise GreenlocError(
+                f"{where}: {what}: {role} topic {topic!r} is also the {other_role} topic of "
+                f"{other}; one topic cannot be two switches' {both} (the service would take "
+                "its own command for a switch's state): give each switch its own topics")
+        for topic_filter, purpose in reserved:
+            if filter_matches(topic_filter, topic):
+                raise GreenlocError(
+                    f"{where}: {what}: {role} topic {topic!r} is {purpose}; a switch needs "
+                    "topics of its own: change the switch's topic or that [live] key")
+
+
 def build_switches(config: LiveConfig, deployment: Deployment,
                    where: str | None = None) -> list[Switch]:
     """The home's switches (none for ``never`` oracles and those of ``[live] exclude``);
@@ -121,14 +171,15 @@ def build_switches(config: LiveConfig, deployment: Deployment,
     Raises
     ------
     GreenlocError
-        When the oracles of one Frigate camera name different actuators, or one plug's
-        oracles name different payloads.
+        When the oracles of one Frigate camera name different actuators, one plug's
+        oracles name different payloads, a topic is two switches' (or one's command and
+        another's state), or a switch's topic is one the service uses for another
+        purpose (:func:`service_topics`).
     """
     where = where or f"deployment {deployment.name!r}"
     oracle = {o.name: o for o in deployment.oracles}
     out: dict[str, Switch] = {}
-    frigate = {"frigate_detect": (config.detect_topic, config.detect_state_topic),
-               "frigate_camera": (config.enabled_topic, config.enabled_state_topic)}
+    uses: list[_Use] = []
     for camera, names in sorted(camera_oracles(config, deployment).items()):
         kinds = {oracle[n].actuator for n in names}
         if len(kinds) > 1:
@@ -140,11 +191,14 @@ def build_switches(config: LiveConfig, deployment: Deployment,
             continue
         actuator = kinds.pop()
         assert actuator is not None
-        if actuator.type in frigate:
-            command, state = frigate[actuator.type]
-            out[camera] = Switch(camera, actuator.type, Template(command).fill(camera=camera),
-                                 "ON", "OFF", Template(state).fill(camera=camera), "ON", "OFF",
-                                 "", tuple(names), _safe(config, names))
+        if actuator.type in _FRIGATE_KEYS:
+            keys = _FRIGATE_KEYS[actuator.type]
+            command, state = (Template(getattr(config, k)).fill(camera=camera) for k in keys)
+            out[camera] = Switch(camera, actuator.type, command, "ON", "OFF", state, "ON",
+                                 "OFF", "", tuple(names), _safe(config, names))
+            for topic, role, key in ((command, "command", keys[0]), (state, "state", keys[1])):
+                uses.append((topic, role, f"Frigate camera {camera!r} ({', '.join(names)}, "
+                             f"actuator {actuator.type!r}, [live] {key})"))
     plugs: dict[str, list[str]] = {}
     for o in deployment.oracles:
         if o.actuator is not None and o.actuator.type == "switch" and \
@@ -158,12 +212,12 @@ def build_switches(config: LiveConfig, deployment: Deployment,
                                 "state topics: describe the plug once, the same way")
         a = actuators.pop()
         assert a is not None
-        if a.state_topic in {s.state_topic for s in out.values()}:
-            raise GreenlocError(f"{where}: state topic {a.state_topic!r} "
-                                "is used by two switches")
         out[topic] = Switch(topic, "switch", topic, a.payload_on, a.payload_off, a.state_topic,
                             a.state_on, a.state_off, a.state_key, tuple(names),
                             _safe(config, names))
+        for value, role in ((topic, "command"), (a.state_topic, "state")):
+            uses.append((value, role, f"oracle {', '.join(names)}: actuator {role}_topic"))
+    _check_topics(uses, service_topics(config, deployment), where)
     return list(out.values())
 
 

@@ -197,10 +197,13 @@ class SwitchPlayer:
         The topics.
     deployment : Deployment
         The oracles and their actuators.
+    where : str, optional
+        What its refusals name (the deployment's file), else the deployment.
     """
 
-    def __init__(self, config: LiveConfig, deployment: Deployment) -> None:
-        self.switches = {s.command_topic: s for s in build_switches(config, deployment)}
+    def __init__(self, config: LiveConfig, deployment: Deployment,
+                 where: str | None = None) -> None:
+        self.switches = {s.command_topic: s for s in build_switches(config, deployment, where)}
         of_oracle = {o: camera for camera, names in camera_oracles(config, deployment).items()
                      for o in names}
         self.cameras = {t: sorted({of_oracle[o] for o in s.oracles if o in of_oracle})
@@ -234,6 +237,7 @@ def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print)
                             "its id, not a pattern")
     deployment = read_deployment(options.deployment)
     config = live_config(deployment, options.deployment)
+    switches = SwitchPlayer(config, deployment, f"{options.deployment}: [[oracles]]")
     events, cameras, play_windows, window_s = _events(deployment, config,
                                                       Path(options.recording), device)
     if not any(e.kind == "rss" for e in events):
@@ -243,7 +247,6 @@ def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print)
     credentials = read_credentials(options.username, options.password_file, options.insecure)
     shared = _Shared(wanted={c: True for c in cameras})
     client = make_client("", credentials, broker, options.ca_file, clean_session=True)
-    switches = SwitchPlayer(config, deployment)
     play_topic = config.topic(device, "play")
     status_topic = config.topic("status")
 

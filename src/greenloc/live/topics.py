@@ -40,6 +40,18 @@ class Template:
                         for i, lv in enumerate(self.levels))
 
 
+def filter_matches(topic_filter: str, topic: str) -> bool:
+    """Whether an MQTT topic filter (``+``: one level, ``#`` last: this level and all
+    below, or none) matches the topic name ``topic``."""
+    levels, parts = topic_filter.split("/"), topic.split("/")
+    for i, level in enumerate(levels):
+        if level == "#":
+            return True
+        if i >= len(parts) or level not in ("+", parts[i]):
+            return False
+    return len(levels) == len(parts)
+
+
 class DeviceFilter:
     """The devices to localise: ids or ``fnmatch`` patterns (``*``: any).
 
