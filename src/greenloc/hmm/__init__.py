@@ -1,7 +1,7 @@
 """The HMM localisation engine: Gaussian emissions over RSS, exact inference, and the
-online forward filter of a live service."""
+online estimates of a live service (filtered, or smoothed with a fixed lag)."""
 
-from greenloc.hmm.filter import ForwardFilter
+from greenloc.hmm.filter import FixedLagSmoother, ForwardFilter
 from greenloc.hmm.model import GaussianHMM
 
-__all__ = ["ForwardFilter", "GaussianHMM"]
+__all__ = ["FixedLagSmoother", "ForwardFilter", "GaussianHMM"]

@@ -1,4 +1,5 @@
-"""Online filtering: ``P(state_t | readings up to t)``, one step at a time.
+"""Online estimates, one step at a time: filtered ``P(state_t | readings up to t)`` and
+smoothed with a fixed lag ``P(state_{t-L} | readings up to t)``.
 
 :meth:`GaussianHMM.predict_proba` smooths a whole stretch at once (forward-backward);
 a live service needs the estimate of each window as it ends, before the rest of the
@@ -10,11 +11,22 @@ folded in one step at a time. With hearing, the step at which an AP first hears
 in a stretch refolds the stretch so far (its earlier misses become evidence, as
 in the batch posterior of the stretch). Its distribution at step
 ``t`` equals the last row of ``predict_proba`` of the steps ``0..t``.
+
+:class:`FixedLagSmoother` waits ``L`` steps before it gives a step's estimate: after
+step ``t`` it gives row ``t - L`` of ``predict_proba`` of the steps ``0..t`` (a
+backward pass over the last ``L`` steps on top of the filter), and at the end of
+the stretch the rows it still owes, smoothed on the whole stretch.
+
+A step whose location is known (``known_state``, a user's correction) has the
+indicator of that state as its likelihood: its estimate is one-hot and the later
+steps carry on from it (the batch twin is ``evidence`` of ``-inf`` everywhere but
+that state).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
@@ -62,54 +74,222 @@ class ForwardFilter:
         self._norm = np.where(modelled, norm, 0.0).T.copy()
         self._start = model.startprob_.copy()
         self._trans = model.transmat_.copy()
+        self._modelled_aps = modelled.any(axis=0)
         self.alpha: FloatArray | None = None
         self._alive = np.zeros(self.n_aps, dtype=bool)
-        self._stretch: list[FloatArray] = []
+        self._stretch: list[tuple[FloatArray, int | None]] | None = None
+        # (alpha, log-likelihood) of the last steps folded, oldest first, as many as
+        # its maxlen (0: none; FixedLagSmoother keeps its lag's)
+        self._recent: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=0)
+        self.reset()
 
     @property
     def n_aps(self) -> int:
         """Readings per step the filter takes."""
         return int(self._mu.shape[0])
 
+    @property
+    def n_states(self) -> int:
+        """States of the model."""
+        return int(self._start.shape[0])
+
     def reset(self) -> None:
         """A new stretch: the next step starts from ``startprob_``."""
         self.alpha = None
         self._alive[:] = False
-        self._stretch = []
+        self._recent.clear()
+        # With hearing, the stretch is kept until every modelled AP has heard in it
+        # (until then an AP's first reading refolds it); without, never.
+        self._stretch = [] if self._miss is not None and self._modelled_aps.any() else None
 
-    def step(self, rss_dbm: FloatArray) -> tuple[int, float]:
-        """Fold one step's readings (M,) in; the most likely state and its probability."""
+    def step(self, rss_dbm: FloatArray, known_state: int | None = None) -> tuple[int, float]:
+        """Fold one step's readings (M,) in; the most likely state and its probability.
+
+        ``known_state``: the step's location is known (a user's correction); its
+        likelihood is the indicator of that state, so the estimate is one-hot there.
+        """
+        x = self._check(rss_dbm, known_state)
+        if self._stretch is not None:
+            heard = ~np.isnan(x)
+            self._stretch.append((x.copy(), known_state))
+            first = heard & ~self._alive & self._modelled_aps
+            self._alive |= heard
+            if first.any():  # an AP's first reading: refold the stretch
+                self.alpha = None
+                self._recent.clear()
+                for earlier, known in self._stretch[:-1]:
+                    self._fold(earlier, known)
+            if self._alive[self._modelled_aps].all():  # no refold can come any more
+                self._stretch = None
+        return self._fold(x, known_state)
+
+    def _check(self, rss_dbm: FloatArray, known_state: int | None) -> FloatArray:
         x = np.asarray(rss_dbm, dtype=np.float64)
         if x.shape != (self.n_aps,):
             raise GreenlocError(f"a step's readings must have shape ({self.n_aps},), "
                                 f"got {x.shape}")
-        if self._miss is not None:
-            heard = ~np.isnan(x)
-            self._stretch.append(x.copy())
-            if (heard & ~self._alive).any():  # an AP's first reading: refold the stretch
-                self._alive |= heard
-                self.alpha = None
-                for earlier in self._stretch[:-1]:
-                    self._fold(earlier)
-        return self._fold(x)
+        if known_state is not None and not (isinstance(known_state, (int, np.integer))
+                                            and 0 <= known_state < self.n_states):
+            raise GreenlocError(f"known_state must be a state index in 0..{self.n_states - 1} "
+                                f"or None, got {known_state!r}")
+        return x
 
-    def _fold(self, x: FloatArray) -> tuple[int, float]:
+    def _loglik(self, x: FloatArray, known_state: int | None) -> FloatArray:
+        """(N,) the step's log-likelihood per state."""
+        if known_state is not None:
+            logb = np.full(self.n_states, -np.inf)
+            logb[known_state] = 0.0
+            return logb
         heard = ~np.isnan(x)
         z = (x[heard, None] - self._mu[heard]) * self._inv[heard]
         logb = (self._norm[heard] - 0.5 * z * z).sum(axis=0)
         if self._miss is not None:
             logb = logb + self._miss[~heard & self._alive].sum(axis=0)
+        return np.asarray(logb, dtype=np.float64)
+
+    def _fold(self, x: FloatArray, known_state: int | None) -> tuple[int, float]:
+        logb = self._loglik(x, known_state)
         prior = self._start if self.alpha is None else self.alpha @ self._trans
-        top = logb.max()
-        v = prior * np.exp(logb - top)
-        c = v.sum()
-        if c > _UNDERFLOW:
-            alpha = v / c
-        else:  # underflow: redo in logs
-            with np.errstate(divide="ignore"):
-                logv = np.log(prior) + logb
-            m = logv.max()
-            alpha = prior if not np.isfinite(m) else np.exp(logv - m) / np.exp(logv - m).sum()
+        if known_state is not None:  # one-hot, even where the model says unreachable
+            alpha = np.exp(logb)
+        else:
+            alpha = _posterior(prior, logb)
         self.alpha = alpha
+        self._recent.append((alpha, logb))
         best = int(alpha.argmax())
         return best, float(alpha[best])
+
+
+def _posterior(prior: FloatArray, logb: FloatArray) -> FloatArray:
+    """``prior * exp(logb)`` normalised (in logs where it underflows; the prior alone
+    where no state is possible)."""
+    top = logb.max()
+    v = prior * np.exp(logb - top)
+    c = v.sum()
+    if c > _UNDERFLOW:
+        return np.asarray(v / c, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        logv = np.log(prior) + logb
+    m = logv.max()
+    if not np.isfinite(m):
+        return prior
+    w = np.exp(logv - m)
+    return np.asarray(w / w.sum(), dtype=np.float64)
+
+
+class FixedLagSmoother:
+    """Each step's estimate ``lag_windows`` steps late, smoothed on what came after it.
+
+    Parameters
+    ----------
+    model : GaussianHMM
+        The model (its parameters are copied, as by :class:`ForwardFilter`).
+    lag_windows : int
+        ``L >= 0``: after step ``t`` the estimate of step ``t - L`` given the steps
+        ``0..t`` becomes final. 0 gives the filtered estimates.
+
+    Notes
+    -----
+    Each step costs the filter's step plus a backward pass over the last ``L`` steps,
+    ``O(L N^2)``; the smoother keeps ``L + 1`` steps (and, with hearing, the stretch
+    until every modelled AP has heard in it, for the filter's refold). A step the
+    backward pass finds impossible (a known state that the model's transitions rule
+    out) keeps its filtered estimate.
+    """
+
+    def __init__(self, model: GaussianHMM, lag_windows: int) -> None:
+        if isinstance(lag_windows, bool) or not isinstance(lag_windows, (int, np.integer)) \
+                or lag_windows < 0:
+            raise GreenlocError(f"lag_windows must be an integer >= 0, got {lag_windows!r}")
+        self.lag_windows = int(lag_windows)
+        self._filter = ForwardFilter(model)
+        self._filter._recent = deque(maxlen=self.lag_windows + 1)
+        with np.errstate(divide="ignore"):
+            self._log_trans = np.log(self._filter._trans)
+        self._steps = 0
+
+    @property
+    def n_aps(self) -> int:
+        """Readings per step the smoother takes."""
+        return self._filter.n_aps
+
+    @property
+    def n_states(self) -> int:
+        """States of the model."""
+        return self._filter.n_states
+
+    @property
+    def steps(self) -> int:
+        """Steps folded in since the stretch began."""
+        return self._steps
+
+    def reset(self) -> None:
+        """A new stretch (a play): what was not flushed is dropped."""
+        self._filter.reset()
+        self._steps = 0
+
+    def step(self, rss_dbm: FloatArray, known_state: int | None = None
+             ) -> list[tuple[int, FloatArray]]:
+        """Fold one step's readings (M,) in.
+
+        Returns
+        -------
+        list of (int, ndarray (N,))
+            The steps whose estimate became final: ``(t - L, P(state_{t-L} | 0..t))``
+            once ``t >= L``, none before.
+        """
+        self._filter.step(rss_dbm, known_state)
+        self._steps += 1
+        t = self._steps - 1
+        if t < self.lag_windows:
+            return []
+        return [(t - self.lag_windows, self._smoothed()[0])]
+
+    def flush(self) -> list[tuple[int, FloatArray]]:
+        """The stretch is over: the steps not yet returned, smoothed on the whole
+        stretch, oldest first. The next :meth:`step` starts a new stretch."""
+        kept = len(self._filter._recent)
+        owed = min(self.lag_windows, self._steps)
+        rows = self._smoothed()[kept - owed:] if owed else []
+        first = self._steps - owed
+        out = [(first + i, row) for i, row in enumerate(rows)]
+        self.reset()
+        return out
+
+    def _smoothed(self) -> list[FloatArray]:
+        """The kept steps' posteriors given every step folded so far, oldest first."""
+        recent = self._filter._recent
+        last = len(recent) - 1
+        alpha, logb = recent[last]
+        rows = [alpha.copy()]  # the newest: filtered
+        log_beta = _backward(self._log_trans, logb)
+        for i in range(last - 1, -1, -1):
+            alpha, logb = recent[i]
+            rows.append(_combine(alpha, log_beta))
+            if i:
+                log_beta = _backward(self._log_trans, logb + log_beta)
+        rows.reverse()
+        return rows
+
+
+def _backward(log_trans: FloatArray, log_w: FloatArray) -> FloatArray:
+    """``log sum_j trans[i, j] exp(log_w[j])`` per ``i``, shifted to a maximum of 0."""
+    v = log_trans + log_w[None, :]
+    m = v.max(axis=1)
+    finite = np.isfinite(m)
+    shift = np.where(finite, m, 0.0)
+    with np.errstate(divide="ignore"):
+        out = np.log(np.exp(v - shift[:, None]).sum(axis=1)) + shift
+    top = out.max()
+    return out - top if np.isfinite(top) else out
+
+
+def _combine(alpha: FloatArray, log_beta: FloatArray) -> FloatArray:
+    """``alpha * exp(log_beta)`` normalised; ``alpha`` where it is zero everywhere."""
+    with np.errstate(divide="ignore"):
+        logv = np.log(alpha) + log_beta
+    m = logv.max()
+    if not np.isfinite(m):
+        return alpha.copy()
+    w = np.exp(logv - m)
+    return np.asarray(w / w.sum(), dtype=np.float64)
