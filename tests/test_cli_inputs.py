@@ -1154,3 +1154,68 @@ def test_a_weak_table_that_is_an_npz_archive_is_refused(house: tuple[Path, Path]
            f"{weak}: an .npz archive, not one table (the weak sensors' table is one .npy "
            "array); fit the model again")
     assert not out.exists()
+
+
+# ------------------------------------------------- issue 25: times on another clock
+
+
+def _shift(path: Path, columns: tuple[str, ...], by_s: float, rows: slice = slice(None)
+           ) -> None:
+    frame = pd.read_csv(path, keep_default_na=False)
+    frame.loc[frame.index[rows], list(columns)] += by_s
+    frame.to_csv(path, index=False)
+
+
+def test_labels_shifted_off_the_rss_are_refused_by_fit(house: tuple[Path, Path],
+                                                       tmp_path: Path) -> None:
+    home, _ = house
+    labels, rss = home / "train-1" / "labels.csv", home / "train-1" / "rss.csv"
+    _shift(labels, ("start", "end"), 1e6)
+    out = tmp_path / "m"
+    _exact(_invoke("fit", "--deployment", str(home / "deployment.toml"), "--train",
+                   str(labels.parent), "--train", str(home / "train-2"), "--out", str(out)),
+           f"{labels}: its times [1000000, 1000300] s do not overlap the recording's RSS "
+           f"[0, 300) s ({rss}); times are seconds on the clock of rss.csv (correct the times, "
+           "or check that both files come from the same recording)")
+    assert not out.exists()
+
+
+def test_rss_on_unix_time_against_labels_from_zero_is_refused_by_run(
+        house: tuple[Path, Path], tmp_path: Path) -> None:
+    home, model = house
+    rss, labels = home / "stream" / "rss.csv", home / "stream" / "labels.csv"
+    _shift(rss, ("t",), 1_700_000_000.0)
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out),
+           f"{labels}: its times [0, 300] s do not overlap the recording's RSS "
+           f"[1700000000, 1700000300) s ({rss}); times are seconds on the clock of rss.csv "
+           "(correct the times, or check that both files come from the same recording)")
+    assert not out.exists()
+    labels.unlink()
+    oracles = home / "stream" / "oracles.csv"
+    result = _run_model(home, model, out)
+    assert _refused(result).startswith(f"greenloc: error: {oracles}: its times [")
+    assert not out.exists()
+
+
+def test_oracles_partly_off_the_rss_are_warned_about_with_the_share_dropped(
+        house: tuple[Path, Path], tmp_path: Path) -> None:
+    home, model = house
+    oracles, rss = home / "stream" / "oracles.csv", home / "stream" / "rss.csv"
+    n = len(pd.read_csv(oracles))
+    _shift(oracles, ("start", "end"), 1e6, slice(0, 24))
+    result = _run_model(home, model, tmp_path / "out")
+    assert result.exit_code == 0, result.output
+    assert result.stderr == (
+        f"greenloc: warning: {oracles}: 24 of {n} rows ({100 * 24 / n:.3g} %) lie outside the "
+        f"recording's RSS [0, 300) s ({rss}) and are dropped\n")
+
+
+def test_convert_sphere_refuses_labels_off_the_rss(tmp_path: Path) -> None:
+    root = _sphere_folder(tmp_path / "sphere", ("00001",))
+    labels = root / "train" / "00001" / "location_0.csv"
+    _shift(labels, ("start", "end"), 1e6)
+    dst = tmp_path / "dst"
+    line = _refused(_invoke("convert-sphere", str(root), str(dst)))
+    assert "do not overlap the recording's RSS" in line and str(labels) in line, line
+    assert not dst.exists()

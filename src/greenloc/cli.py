@@ -6,6 +6,7 @@ import errno
 import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -119,6 +120,20 @@ def _distinct(option: str, values: Sequence[Any]) -> None:
 @click.version_option(__version__, prog_name="greenloc")
 def main() -> None:
     """Energy-aware adaptive indoor localisation (HMM + reinforcement-learning controller)."""
+    warnings.showwarning = _show_warning
+
+
+_python_showwarning = warnings.showwarning
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str,
+                  lineno: int, file: Any = None, line: str | None = None) -> None:
+    """greenloc's own warnings as one line ``greenloc: warning: ...`` on stderr; any
+    other as Python shows it."""
+    if category.__module__.startswith("greenloc."):
+        click.echo(f"greenloc: warning: {_one_line(str(message))}", err=True)
+    else:
+        _python_showwarning(message, category, filename, lineno, file, line)
 
 
 def _execution_options(fn: Any) -> Any:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import tomllib
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -453,6 +454,35 @@ def _label_rows(iv: Intervals, deployment: Deployment) -> IntArray:
 # ----------------------------------------------------------------------------- windowing
 
 
+class OutsideWarning(UserWarning):
+    """Rows of a labels or oracles file that lie outside the recording's windows and
+    are dropped (:func:`window_tables`)."""
+
+
+def _check_overlap(iv: Intervals | None, win: Windows, rss: RssTable) -> None:
+    """Refuse a labels or oracles table none of whose intervals overlaps the
+    recording's windows (its times on another clock: shifted, or Unix time against
+    times from 0); warn, per file with the share it drops, where only some rows lie
+    outside."""
+    if iv is None or len(iv) == 0:
+        return
+    outside = (iv.end_s < win.t0_s) | (iv.start_s >= win.end_s)
+    span = (f"the recording's RSS [{win.t0_s:.10g}, {win.end_s:.10g}) s "
+            f"({rss.origin.name})")
+    if outside.all():
+        raise GreenlocError(
+            f"{', '.join(iv.origin.files)}: its times [{iv.start_s.min():.10g}, "
+            f"{iv.end_s.max():.10g}] s do not overlap {span}; times are seconds on the clock "
+            f"of {RSS_FILE} (correct the times, or check that both files come from the same "
+            "recording)")
+    for k, name in enumerate(iv.origin.files):
+        of_file = iv.origin.file_index == k
+        n, total = int((outside & of_file).sum()), int(of_file.sum())
+        if n:
+            warnings.warn(f"{name}: {n} of {total} rows ({100 * n / total:.3g} %) lie outside "
+                          f"{span} and are dropped", OutsideWarning, stacklevel=3)
+
+
 def _check_window(window_s: float) -> float:
     if isinstance(window_s, bool) or not isinstance(window_s, int | float) \
             or not (math.isfinite(window_s) and window_s > 0):
@@ -578,6 +608,8 @@ def window_tables(tables: RecordingTables, deployment: Deployment, *,
         raise GreenlocError(
             f"{tables.rss.origin.name}: no RSS at all within the recording's time span "
             f"[{win.t0_s}, {win.end_s}] s")
+    _check_overlap(tables.labels, win, tables.rss)
+    _check_overlap(oracles, win, tables.rss)
     labels = np.full(win.n, NO_LABEL, dtype=np.int64)
     if tables.labels is not None and label_loc is not None:
         labels = centre_labels(win, tables.labels.start_s, tables.labels.end_s, label_loc)
