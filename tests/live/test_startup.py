@@ -285,3 +285,93 @@ def test_serve_without_credentials_writes_nothing(home: dict[str, Path],
         "--device", synth.DEVICE])
     _one_line(result, "without credentials")
     assert not (tmp_path / "state").exists()
+
+
+def _nowhere() -> str:
+    """A broker URL with no broker behind it: a refusal that comes says so unless it
+    came before connecting."""
+    return f"mqtt://127.0.0.1:{free_port()}"
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*")
+            if p.is_file()}
+
+
+def _bootstrap_file(state: Path, meta: object) -> Path:
+    import numpy as np
+
+    state.mkdir(parents=True, exist_ok=True)
+    path = state / "bootstrap.npz"
+    np.savez(path, meta=np.array(json.dumps(meta)), counts=np.zeros(4, dtype=np.int64))
+    (state / "lock").write_text("4242\n")  # a service that stopped
+    return path
+
+
+def test_serve_refuses_a_state_folder_in_its_inputs_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    model = tmp_path / "model"
+    shutil.copytree(home["model"], model)
+    dep = tmp_path / "ex" / "deployment.toml"
+    dep.parent.mkdir()
+    shutil.copy(home["deployment"], dep)
+    before = _snapshot(tmp_path)
+    for state, words in ((model, ("is the model folder (--model)",)),
+                         (model / "inner", ("inside the model folder (--model)",)),
+                         (dep.parent, ("is the deployment's folder",))):
+        result = CliRunner().invoke(main, [
+            "serve", "--deployment", str(dep), "--model", str(model), "--broker", _nowhere(),
+            "--state", str(state), "--device", synth.DEVICE, "--insecure"])
+        assert str(state) in _one_line(result, *words)
+        assert _snapshot(tmp_path) == before
+    file = tmp_path / "a-file"
+    file.write_text("x")
+    _one_line(_serve(home, _nowhere(), file, tmp_path), "exists and is not a folder")
+
+
+def test_serve_refuses_a_bootstrap_state_folder_before_connecting_or_locking(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    meta = {"format": "greenloc-bootstrap", "version": 1, "done": False}
+    path = _bootstrap_file(state, meta)
+    before = _snapshot(state)
+    _one_line(_serve(home, _nowhere(), state, tmp_path), "a bootstrap is in progress there",
+              "without --model")
+    assert _snapshot(state) == before  # the lock keeps the old pid
+    # its bootstrap over, its model folder gone: no --model refused too
+    _bootstrap_file(state, {**meta, "done": True})
+    before = _snapshot(state)
+    bare = [a for a in _serve_args(home, state, tmp_path) if a != "--model" and a !=
+            str(home["model"])]
+    line = _one_line(CliRunner().invoke(main, bare), "its bootstrap is over",
+                     "model folder", "is missing")
+    assert str(path) in line and _snapshot(state) == before
+    # a meta that is not an object (a JSON list), or lacks done: one line naming the file
+    for damaged in ([1, 2], {"format": "greenloc-bootstrap"}, {"done": "no"}):
+        _bootstrap_file(state, damaged)
+        before = _snapshot(state)
+        line = _one_line(CliRunner().invoke(main, bare), "not a bootstrap checkpoint",
+                         "damaged")
+        assert str(path) in line and _snapshot(state) == before
+
+
+def _serve_args(home: dict[str, Path], state: Path, folder: Path) -> list[str]:
+    return ["serve", "--deployment", str(home["deployment"]), "--model", str(home["model"]),
+            "--broker", _nowhere(), "--state", str(state), "--device", synth.DEVICE,
+            "--username", "greenloc", "--password-file", str(password_file(folder, "greenloc"))]
+
+
+def test_serve_refuses_another_deployments_state_folder_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "service.json").write_text(json.dumps({
+        "format": "greenloc-serve", "version": 1, "client_id": "greenloc-x",
+        "deployment": "another", "window_seconds": 1.0, "play_windows": 30,
+        "n_locations": 4, "ap_names": ["ap1", "ap2", "ap3", "ap4"], "origin_s": None}))
+    before = _snapshot(state)
+    _one_line(_serve(home, _nowhere(), state, tmp_path), "belongs to another deployment",
+              "deployment differ")
+    assert _snapshot(state) == before

@@ -70,12 +70,21 @@ def bootstrap_in_progress(root: Path) -> bool:
     path = root / BOOTSTRAP_FILE
     if not path.is_file():
         return False
+    return not _read_meta(path)["done"]
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    """The meta of the bootstrap checkpoint ``path``: a JSON object with ``done``."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            return not json.loads(str(data["meta"]))["done"]
-    except (OSError, ValueError, KeyError) as exc:
+            meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, EOFError) as exc:
         raise GreenlocError(f"{path}: unreadable bootstrap checkpoint ({exc}); the state "
                             "folder is damaged") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("done"), bool):
+        raise GreenlocError(f"{path}: not a bootstrap checkpoint (its meta is not an object "
+                            "with done); the state folder is damaged: use a new --state folder")
+    return meta
 
 
 class BootstrapTrack(DeviceTrack):
@@ -287,8 +296,8 @@ class Bootstrap:
 
     def _load(self) -> None:
         try:
+            meta = _read_meta(self.path)
             with np.load(self.path, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"]))
                 counts = np.asarray(data["counts"], dtype=np.int64)
                 files = {k: np.asarray(data[k]) for k in data.files}
         except (OSError, ValueError, KeyError) as exc:

@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from greenloc.atomic import write_text
+from greenloc.atomic import check_not_an_input, check_output_dir, write_text
 from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack
@@ -76,6 +76,38 @@ def _locked(root: Path, holder: str) -> str:
             "stop it, or give this one another --state")
 
 
+def _read_service(root: Path) -> dict[str, Any] | None:
+    """``root``'s ``service.json``, or None when there is none."""
+    path = root / SERVICE_FILE
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise GreenlocError(f"{path}: unreadable ({exc}); the state folder is damaged") \
+            from None
+    if not isinstance(doc, dict):
+        raise GreenlocError(f"{path}: not a service description")
+    return doc
+
+
+def _service_of(deployment: Deployment) -> dict[str, Any]:
+    """What ``service.json`` records of the deployment (a restart must match it)."""
+    return {"deployment": deployment.name, "window_seconds": deployment.timing.window_seconds,
+            "play_windows": deployment.timing.play_windows,
+            "n_locations": deployment.n_locations, "ap_names": list(deployment.ap_names)}
+
+
+def _check_service(root: Path, doc: dict[str, Any], deployment: Deployment) -> None:
+    """Refuse a ``service.json`` written for another deployment or timing."""
+    changed = [k for k, v in _service_of(deployment).items() if doc.get(k) != v]
+    if doc.get("format") != "greenloc-serve" or changed:
+        raise GreenlocError(
+            f"{root / SERVICE_FILE}: this state folder belongs to another deployment "
+            f"or timing ({', '.join(changed) or 'format'} differ); use a new --state "
+            "folder")
+
+
 class StateDir:
     """The state folder of one service, locked while the service runs (``lock``: an
     exclusive ``flock`` and the holder's pid), so that a second service on the same folder
@@ -106,6 +138,28 @@ class StateDir:
         os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
         self._lock = fd
 
+    @staticmethod
+    def check_place(root: str | os.PathLike[str], model_dir: str | os.PathLike[str] | None,
+                    deployment_file: str | os.PathLike[str]) -> None:
+        """Refuse, creating nothing, a state folder that cannot be one (a file, not
+        writable), that is or lies inside the model folder, or that is the deployment's
+        folder (it may hold the state folder)."""
+        check_output_dir(root)
+        deployment = Path(deployment_file)
+        check_not_an_input(root, [] if model_dir is None else [("model folder (--model)",
+                                                                 model_dir)],
+                           [("deployment's folder", deployment if deployment.is_dir()
+                             else deployment.parent)])
+
+    @classmethod
+    def check_resumable(cls, root: str | os.PathLike[str], deployment: Deployment) -> None:
+        """Refuse, creating nothing, a state folder another service holds or one written
+        for another deployment or timing."""
+        cls.check_unlocked(root)
+        doc = _read_service(Path(root))
+        if doc is not None:
+            _check_service(Path(root), doc, deployment)
+
     @classmethod
     def check_unlocked(cls, root: str | os.PathLike[str]) -> None:
         """Refuse a state folder another service holds, creating nothing."""
@@ -130,17 +184,7 @@ class StateDir:
 
     def read_service(self) -> dict[str, Any] | None:
         """``service.json``, or None in a new state folder."""
-        path = self.root / SERVICE_FILE
-        if not path.is_file():
-            return None
-        try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise GreenlocError(f"{path}: unreadable ({exc}); the state folder is damaged") \
-                from None
-        if not isinstance(doc, dict):
-            raise GreenlocError(f"{path}: not a service description")
-        return doc
+        return _read_service(self.root)
 
     def write_service(self, doc: dict[str, Any]) -> None:
         """Write ``service.json`` atomically."""
@@ -149,23 +193,14 @@ class StateDir:
     def open_service(self, deployment: Deployment) -> dict[str, Any]:
         """``service.json``, written for ``deployment`` in a new state folder; refused
         when it was written for another deployment or timing."""
-        mine = {"deployment": deployment.name,
-                "window_seconds": deployment.timing.window_seconds,
-                "play_windows": deployment.timing.play_windows,
-                "n_locations": deployment.n_locations, "ap_names": list(deployment.ap_names)}
         doc = self.read_service()
         if doc is None:
             digest = hashlib.blake2b(str(self.root.resolve()).encode("utf-8"),
                                      digest_size=6).hexdigest()
             doc = {"format": "greenloc-serve", "version": 1, "client_id": f"greenloc-{digest}",
-                   **mine, "origin_s": None}
+                   **_service_of(deployment), "origin_s": None}
             self.write_service(doc)
-        changed = [k for k, v in mine.items() if doc.get(k) != v]
-        if doc.get("format") != "greenloc-serve" or changed:
-            raise GreenlocError(
-                f"{self.root / SERVICE_FILE}: this state folder belongs to another deployment "
-                f"or timing ({', '.join(changed) or 'format'} differ); use a new --state "
-                "folder")
+        _check_service(self.root, doc, deployment)
         return doc
 
     def set_origin(self, origin_s: float) -> None:
@@ -248,7 +283,7 @@ def resume_devices(state: StateDir, deployment: Deployment) -> list[DeviceTrack]
                 raise GreenlocError(f"{path}: the checkpoint's model does not fit the "
                                     "deployment")
             tracks.append(track)
-            done = track.localiser.plays_done
+            done = track.plays_logged
         for log in DeviceLogs.of_folder(folder):
             log.keep_below(done)
     return tracks

@@ -36,9 +36,15 @@ from numpy.typing import NDArray
 
 from greenloc.controller import Settings, read_settings, start_from
 from greenloc.datasets.deployment import Deployment, read_deployment
+from greenloc.errors import GreenlocError
 from greenloc.live.actuators import build_switches
 from greenloc.live.adapters import Inbox
-from greenloc.live.bootstrap import MODEL_DIR, BootstrapPlan, bootstrap_in_progress
+from greenloc.live.bootstrap import (
+    BOOTSTRAP_FILE,
+    MODEL_DIR,
+    BootstrapPlan,
+    bootstrap_in_progress,
+)
 from greenloc.live.checkpoint import StateDir
 from greenloc.live.config import LiveConfig, check_device_pattern, live_config
 from greenloc.live.engine import Engine
@@ -155,24 +161,34 @@ def model_of(options: ServeOptions) -> Path | None:
     """The model folder: ``--model``, else the one a finished bootstrap left in the state
     folder, else None (bootstrap one, or resume the bootstrap: a model folder written
     just before a crash, the bootstrap's checkpoint not yet done, is fitted again)."""
+    state = Path(options.state)
+    running = bootstrap_in_progress(state)
     if options.model is not None:
+        if running:
+            raise GreenlocError(f"{state}: a bootstrap is in progress there; serve it without "
+                                "--model to resume it, or give a new --state folder")
         return options.model
-    bootstrapped = Path(options.state) / MODEL_DIR
-    if (bootstrapped / MODEL_INFO_FILE).is_file() and \
-            not bootstrap_in_progress(Path(options.state)):
+    bootstrapped = state / MODEL_DIR
+    if (bootstrapped / MODEL_INFO_FILE).is_file() and not running:
         return bootstrapped
+    if (state / BOOTSTRAP_FILE).is_file() and not running:
+        raise GreenlocError(f"{state / BOOTSTRAP_FILE}: its bootstrap is over but its model "
+                            f"folder {bootstrapped} is missing; give --model, or a new --state "
+                            "folder")
     return None
 
 
 def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[str, Any]:
-    """Run the service until SIGTERM or SIGINT; the counters at the end."""
+    """Run the service until SIGTERM or SIGINT; the counters at the end. Every refusal
+    comes before anything is written and before the broker is connected to."""
+    StateDir.check_place(options.state, options.model, options.deployment)
     setup = read_setup(options.deployment, model_of(options), options.bootstrap)
     config = setup.config
     broker = parse_broker(options.broker)
     credentials = read_credentials(options.username, options.password_file, options.insecure)
     patterns = tuple(check_device_pattern(d) for d in options.devices) or config.devices
     inbox = Inbox(config, setup.deployment, options.clock, DeviceFilter(patterns))
-    StateDir.check_unlocked(options.state)
+    StateDir.check_resumable(options.state, setup.deployment)
     # the TLS files, the credentials and the broker checked before anything is written
     probe(broker, credentials, options.ca_file)
     holder: dict[str, Link] = {}
@@ -214,7 +230,9 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-        # every camera to its safe state, then offline; what comes meanwhile is journaled
+        # every device not_home (retained), every camera to its safe state, then offline;
+        # what comes meanwhile is journaled
+        engine.presence.leave(list(engine.tracks))
         link.stop([*engine.switches.safe_commands(), engine.status.offline])
         engine.close()
     summary = engine.stats.summary()
