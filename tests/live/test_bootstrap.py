@@ -26,7 +26,13 @@ from greenloc.live.bootstrap import BOOTSTRAP_FILE, MODEL_DIR
 from greenloc.live.checkpoint import safe_name
 from greenloc.live.service import ServeOptions, model_of, read_setup
 from greenloc.localiser import FitSettings
-from greenloc.localiser.bootstrap import BootstrapRule, covered_locations, evidence_windows
+from greenloc.localiser.bootstrap import (
+    HARD_COVERED,
+    NOT_COVERED,
+    BootstrapRule,
+    covered_locations,
+    evidence_windows,
+)
 from greenloc.observations import NO_LABEL
 from tests.live import synth
 from tests.live.conftest import Broker, Observer, greenloc, password_file, replay_args, stop
@@ -64,7 +70,7 @@ def test_the_rule_and_the_evidence() -> None:
                 {"max_seconds": 1e12}):
         with pytest.raises(GreenlocError, match="bootstrap"):
             BootstrapRule(**bad)  # type: ignore[arg-type]
-    covered = np.array([True, True, False])
+    covered = np.array([HARD_COVERED, HARD_COVERED, NOT_COVERED])
     rule = BootstrapRule(min_windows=3, max_seconds=100.0)
     assert not rule.done(np.array([3, 2, 0]), covered, 99.0)
     assert rule.done(np.array([3, 3, 0]), covered, 10.0)  # the uncovered one does not count
@@ -81,7 +87,7 @@ def test_the_rule_and_the_evidence() -> None:
     assert covered_locations(dep.oracle_info, dep.locations, FitSettings()).all()
     np.testing.assert_array_equal(covered_locations(
         dep.oracle_info, dep.locations, FitSettings(weak_model="none")),
-        [True, True, False, False])
+        [HARD_COVERED, HARD_COVERED, NOT_COVERED, NOT_COVERED])
 
 
 class _BootLoop(_Loop):

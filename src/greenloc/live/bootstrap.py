@@ -224,17 +224,18 @@ class Bootstrap:
         return self.rule.done(self.evidence.counts, self.covered, self.evidence.seconds)
 
     def missing(self) -> list[str]:
-        """The oracle-covered locations still short of ``min_windows``."""
-        return [name for name, n, c in zip(self.deployment.locations, self.evidence.counts,
-                                           self.covered, strict=True)
-                if c and n < self.rule.min_windows]
+        """The oracle-covered locations still short of their windows (``min_windows``, or
+        the weak-only locations' ``weak_windows``)."""
+        short = self.rule.short(self.evidence.counts, self.covered)
+        return [name for name, s in zip(self.deployment.locations, short, strict=True) if s]
 
     def progress(self) -> dict[str, Any]:
         """What ``<base>/<device>/stats`` shows of it (``bootstrap``)."""
         ev = self.evidence
         return {"done": self.done, "plays": ev.plays, "seconds": ev.seconds,
                 "oracle_seconds": ev.seconds, "energy_j": self.energy_j,
-                "min_windows": self.rule.min_windows, "max_seconds": self.rule.max_seconds,
+                "min_windows": self.rule.min_windows, "weak_windows": self.rule.weak_windows,
+                "max_seconds": self.rule.max_seconds,
                 "windows": ev.windows(self.deployment.locations, self.covered),
                 "missing": [] if self.done else self.missing()}
 

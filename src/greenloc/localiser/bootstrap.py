@@ -4,8 +4,9 @@ The bootstrap keeps every oracle on, play by play, and counts the evidence: the
 windows holding RSS in which an oracle reports the person at a location (a hard
 oracle, a camera or a user's correction; else a weak one, a motion sensor or a
 door, when the fit uses the weak sensors). After each play :meth:`BootstrapRule.done`
-says whether every location an oracle covers has ``min_windows`` of them, or the
-bootstrap has lasted ``max_seconds``; then :meth:`BootstrapEvidence.fit` fits the
+says whether every location a hard oracle covers has ``min_windows`` of them and
+every location only weak oracles cover a quarter of that (:data:`WEAK_SHARE`), or
+the bootstrap has lasted ``max_seconds``; then :meth:`BootstrapEvidence.fit` fits the
 first model from the plays seen, with :func:`greenloc.localiser.fit_starting_model`
 (the one fit: the recordings without labels are fitted from the oracles' evidence),
 and the controller takes over. ``greenloc serve`` without ``--model`` and
@@ -29,9 +30,16 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 MIN_WINDOWS = 120
-"""Default windows of evidence each oracle-covered location needs."""
-MAX_SECONDS = 86_400.0
-"""Default longest bootstrap (seconds of the messages' clock): a day."""
+"""Default windows of evidence each location a hard oracle covers needs."""
+MAX_SECONDS = 21_600.0
+"""Default longest bootstrap (seconds of the messages' clock): six hours."""
+WEAK_SHARE = 0.25
+"""A location only weak oracles cover (a motion sensor's room) needs this share of
+``min_windows`` (rounded up): on SPHERE, streamed as one, the PIR-only bedroom ``bed1``
+has 114 windows of evidence in the eight recordings, so a full minimum of 120 never
+ends the bootstrap (``benchmarks/bench_bootstrap.py``)."""
+NOT_COVERED, WEAK_COVERED, HARD_COVERED = 0, 1, 2
+"""A location's coverage (:func:`covered_locations`)."""
 MIN_WINDOWS_RANGE = (1, 1_000_000)
 MAX_SECONDS_RANGE = (1.0, 90 * 86_400.0)
 """The accepted ranges (inclusive)."""
@@ -44,7 +52,8 @@ class BootstrapRule:
     Attributes
     ----------
     min_windows : int
-        Windows of evidence (holding RSS) every oracle-covered location needs.
+        Windows of evidence (holding RSS) every location a hard oracle covers needs; a
+        location only weak oracles cover needs :meth:`weak_windows` of them.
     max_seconds : float
         The bootstrap ends after this long (plays of the oracles on) whatever the
         evidence; the locations short of it are fitted from what they have, or from
@@ -66,23 +75,43 @@ class BootstrapRule:
             raise GreenlocError(f"the bootstrap's max_seconds must be in [{lo_s:g}, {hi_s:g}] "
                                 f"seconds, got {self.max_seconds!r}")
 
-    def done(self, counts: IntArray, covered: NDArray[np.bool_], seconds: float) -> bool:
-        """Whether every covered location has ``min_windows`` windows, or ``seconds``
-        reached ``max_seconds``."""
-        enough = bool((counts[covered] >= self.min_windows).all()) if covered.any() else False
+    @property
+    def weak_windows(self) -> int:
+        """Windows of evidence a location only weak oracles cover needs."""
+        return math.ceil(WEAK_SHARE * self.min_windows)
+
+    def required(self, covered: IntArray) -> IntArray:
+        """(N,) windows each location needs, from its coverage (:func:`covered_locations`;
+        0 for a location no oracle covers)."""
+        return np.select([covered == HARD_COVERED, covered == WEAK_COVERED],
+                         [self.min_windows, self.weak_windows], 0).astype(np.int64)
+
+    def short(self, counts: IntArray, covered: IntArray) -> NDArray[np.bool_]:
+        """(N,) the covered locations still short of their windows."""
+        return (covered != NOT_COVERED) & (counts < self.required(covered))
+
+    def done(self, counts: IntArray, covered: IntArray, seconds: float) -> bool:
+        """Whether every covered location has its windows (:meth:`required`), or
+        ``seconds`` reached ``max_seconds``."""
+        enough = bool(covered.any()) and not self.short(counts, covered).any()
         return enough or seconds >= self.max_seconds - 1e-9
 
 
 def covered_locations(oracles: Sequence[tuple[str, str, Sequence[str]]],
-                      locations: Sequence[str], settings: FitSettings) -> NDArray[np.bool_]:
-    """(N,) the locations some oracle can report, from the oracles' ``(name, kind,
-    covers)`` (a deployment's ``oracle_info``): every hard oracle's, and the weak ones'
-    unless the fit leaves the weak sensors out (``weak_model="none"``)."""
-    mask = np.zeros(len(locations), dtype=bool)
+                      locations: Sequence[str], settings: FitSettings) -> IntArray:
+    """(N,) each location's coverage from the oracles' ``(name, kind, covers)`` (a
+    deployment's ``oracle_info``): :data:`HARD_COVERED` where a hard oracle reports it,
+    else :data:`WEAK_COVERED` where a weak one does (unless the fit leaves the weak
+    sensors out, ``weak_model="none"``), else :data:`NOT_COVERED`."""
+    names = list(locations)
+    level = np.full(len(names), NOT_COVERED, dtype=np.int64)
     for _, kind, covers in oracles:
-        if kind == "hard" or settings.weak_model != "none":
-            mask[[list(locations).index(c) for c in covers]] = True
-    return mask
+        rows = [names.index(c) for c in covers]
+        if kind == "hard":
+            level[rows] = HARD_COVERED
+        elif settings.weak_model != "none":
+            level[rows] = np.maximum(level[rows], WEAK_COVERED)
+    return level
 
 
 def evidence_windows(rss_dbm: FloatArray, hard_states: IntArray, weak_states: IntArray,
@@ -144,7 +173,7 @@ class BootstrapEvidence:
         self.plays += 1
         self.seconds += play_s
 
-    def windows(self, locations: Sequence[str], covered: NDArray[np.bool_]) -> dict[str, int]:
+    def windows(self, locations: Sequence[str], covered: IntArray) -> dict[str, int]:
         """Windows of evidence so far per oracle-covered location (``covered``), by name:
         the bootstrap's progress as ``run --bootstrap`` and ``serve`` report it."""
         return {name: int(n) for name, n, c in zip(locations, self.counts, covered,
