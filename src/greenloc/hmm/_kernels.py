@@ -1,4 +1,5 @@
-"""Compiled kernels of the HMM engine (numba, cached on disk).
+"""Compiled kernels of the HMM engine (numba, cached on disk where it can be: see
+:mod:`greenloc.hmm.kernel_cache`).
 
 The inference kernels take a batch of RSS sequences ``x`` (B, T, M) with the
 emission parameters and evidence, and run the sequences in parallel (one parallel
@@ -32,7 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from greenloc.hmm.kernel_cache import kernel
 
 _LOG_2PI = math.log(2.0 * math.pi)
 # Scaled scheme: below this a scaled sum is treated as underflowed and redone in logs.
@@ -48,7 +51,7 @@ STATUS_NO_STATE = 1  # the evidence rules out every state at fail_step
 STATUS_UNREACHABLE = 2  # no path reaches the states allowed at fail_step
 
 
-@njit(cache=True)
+@kernel()
 def _emission_tables(means, stds, hearprob):  # pragma: no cover - compiled
     """(M, N) tables of means, 1/std and log-normaliser, so that the loop over states is
     contiguous; an unmodelled (NaN) mean gets zeros and so contributes exactly 0.
@@ -78,7 +81,7 @@ def _emission_tables(means, stds, hearprob):  # pragma: no cover - compiled
     return mu, inv, norm, miss
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _emission_row(x_t, mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
                   row):  # pragma: no cover - compiled
     """row = log-likelihood of the readings x_t plus evidence[b, t]; a NaN reading adds
@@ -108,7 +111,7 @@ def _emission_row(x_t, mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
             row[j] += ev[j]
 
 
-@njit(cache=True)
+@kernel()
 def _alive(x_b, out):  # pragma: no cover - compiled
     """out[k] = whether AP k heard at least once in the sequence x_b (T, M)."""
     n_steps, n_aps = x_b.shape
@@ -120,7 +123,7 @@ def _alive(x_b, out):  # pragma: no cover - compiled
                 break
 
 
-@njit(cache=True)
+@kernel()
 def _sequence_alive(x_b, miss):  # pragma: no cover - compiled
     """The APs that heard in the sequence (only read with hearing; empty without)."""
     if miss.shape[0] == 0:
@@ -130,7 +133,7 @@ def _sequence_alive(x_b, miss):  # pragma: no cover - compiled
     return alive
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def emission_loglik(x, means, stds, hearprob, evidence, out):  # pragma: no cover - compiled
     """Per-step per-state log-likelihood of RSS ``x`` (B, T, M) into ``out`` (B, T, N).
 
@@ -152,7 +155,7 @@ def emission_loglik(x, means, stds, hearprob, evidence, out):  # pragma: no cove
 
 
 # --------------------------------------------------------------------------- helpers
-@njit(cache=True)
+@kernel()
 def _logsumexp(v):  # pragma: no cover - compiled
     m = -np.inf
     for i in range(v.shape[0]):
@@ -166,7 +169,7 @@ def _logsumexp(v):  # pragma: no cover - compiled
     return m + math.log(s)
 
 
-@njit(cache=True)
+@kernel()
 def _logsumexp_sum(a, b):  # pragma: no cover - compiled
     """log(sum_i exp(a[i] + b[i])), skipping -inf terms."""
     m = -np.inf
@@ -184,7 +187,7 @@ def _logsumexp_sum(a, b):  # pragma: no cover - compiled
     return m + math.log(s)
 
 
-@njit(cache=True)
+@kernel()
 def _normalise_from_logs(logv, out):  # pragma: no cover - compiled
     """out = exp(logv) / sum(exp(logv)) (in place allowed); False when all are -inf."""
     m = -np.inf
@@ -202,12 +205,12 @@ def _normalise_from_logs(logv, out):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _safe_log(v):  # pragma: no cover - compiled
     return math.log(v) if v > 0.0 else -np.inf
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _all_minus_inf(v):  # pragma: no cover - compiled
     for i in range(v.shape[0]):
         if v[i] > -np.inf:
@@ -215,7 +218,7 @@ def _all_minus_inf(v):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _predict(prev, transmat, out):  # pragma: no cover - compiled
     """out = prev @ transmat, summed over i in order (state loop contiguous)."""
     n_states = out.shape[0]
@@ -230,7 +233,7 @@ def _predict(prev, transmat, out):  # pragma: no cover - compiled
 
 
 # ------------------------------------------------------------------- scaled scheme
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _scaled_forward_step(logb_t, prev, first, startprob, transmat, alpha_t, sb_t, work,
                          work2):  # pragma: no cover - compiled
     """alpha_t (sum 1) from alpha_{t-1}; sb_t = exp(logb_t - max). Returns (log scale, status)."""
@@ -267,7 +270,7 @@ def _scaled_forward_step(logb_t, prev, first, startprob, transmat, alpha_t, sb_t
     return lse + m, STATUS_OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _scaled_posterior_row(row, beta, work2):  # pragma: no cover - compiled
     """row (alpha_t) <- alpha_t * beta_t normalised; False when the product is all zero."""
     n_states = row.shape[0]
@@ -285,7 +288,7 @@ def _scaled_posterior_row(row, beta, work2):  # pragma: no cover - compiled
     return _normalise_from_logs(work2, row)
 
 
-@njit(cache=True)
+@kernel()
 def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb, work,
                    work2, beta, beta_new):  # pragma: no cover - compiled
     """Scaled forward-backward on one sequence; returns (log-likelihood, status, step).
@@ -345,7 +348,7 @@ def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb
 
 
 # ---------------------------------------------------------------------- log scheme
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _log_forward_step(logb_t, prev, first, log_start, transmat, log_transmat_t, la_t, pvec,
                       work):  # pragma: no cover - compiled
     """log alpha_t (max 0) from log alpha_{t-1} (max 0). Returns (log scale, status)."""
@@ -378,7 +381,7 @@ def _log_forward_step(logb_t, prev, first, log_start, transmat, log_transmat_t, 
     return m, STATUS_OK
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _log_posterior_row(row, lbeta):  # pragma: no cover - compiled
     """row (log alpha_t) <- posterior exp(la + lb) normalised; False when all -inf."""
     for j in range(row.shape[0]):
@@ -386,7 +389,7 @@ def _log_posterior_row(row, lbeta):  # pragma: no cover - compiled
     return _normalise_from_logs(row, row)
 
 
-@njit(cache=True)
+@kernel()
 def _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t, post,
                 vbuf, qbuf, acc, lbeta, lbeta_new):  # pragma: no cover - compiled
     """Log-scheme forward-backward on one sequence; returns (log-likelihood, status, step).
@@ -460,7 +463,7 @@ def _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transma
 # none) and computes the emission terms of a sequence in the thread that runs it: one
 # parallel region per call, and no (B, T, N) temporary. The body of each parallel loop
 # is one call to a per-sequence function (fast to compile).
-@njit(cache=True)
+@kernel()
 def _transition_tables(startprob, transmat):  # pragma: no cover - compiled
     """Transposed and log tables, and whether the scaled scheme applies.
 
@@ -475,12 +478,12 @@ def _transition_tables(startprob, transmat):  # pragma: no cover - compiled
     return transmat_t, log_start, log_transmat, log_transmat_t, dense
 
 
-@njit(cache=True)
+@kernel()
 def _transpose(a):  # pragma: no cover - compiled
     return np.ascontiguousarray(a.T)
 
 
-@njit(cache=True)
+@kernel()
 def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
                  transmat_t, log_start, log_transmat, log_transmat_t, dense,
                  post_b):  # pragma: no cover - compiled
@@ -504,7 +507,7 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
                        post_b, work, work2, work3, beta, beta_new)
 
 
-@njit(cache=True)
+@kernel()
 def _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, loglik, status,
               fail_step, lo, hi):  # pragma: no cover - compiled
     """Forward-backward on sequences ``lo`` to ``hi`` of the batch."""
@@ -520,7 +523,7 @@ def _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, logli
         fail_step[b] = where
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def forward_backward(x, means, stds, hearprob, evidence, startprob, transmat, post, loglik,
                      status, fail_step):  # pragma: no cover - compiled
     """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
@@ -530,7 +533,7 @@ def forward_backward(x, means, stds, hearprob, evidence, startprob, transmat, po
                   fail_step, b, b + 1)
 
 
-@njit(cache=True)
+@kernel()
 def forward_backward_serial(x, means, stds, hearprob, evidence, startprob, transmat, post, loglik,
                             status, fail_step):  # pragma: no cover - compiled
     """:func:`forward_backward` in the calling thread (small batches)."""
@@ -539,7 +542,7 @@ def forward_backward_serial(x, means, stds, hearprob, evidence, startprob, trans
               fail_step, 0, x.shape[0])
 
 
-@njit(cache=True)
+@kernel()
 def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
                     log_start, log_transmat_t, dense):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
@@ -574,7 +577,7 @@ def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startpr
     return ll, STATUS_OK, -1
 
 
-@njit(cache=True)
+@kernel()
 def _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, status,
                  fail_step, lo, hi):  # pragma: no cover - compiled
     has_evidence = evidence.shape[0] > 0
@@ -587,7 +590,7 @@ def _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, 
         fail_step[b] = where
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def forward_loglik(x, means, stds, hearprob, evidence, startprob, transmat, loglik,
                    status, fail_step):  # pragma: no cover - compiled
     """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
@@ -597,7 +600,7 @@ def forward_loglik(x, means, stds, hearprob, evidence, startprob, transmat, logl
                      fail_step, b, b + 1)
 
 
-@njit(cache=True)
+@kernel()
 def forward_loglik_serial(x, means, stds, hearprob, evidence, startprob, transmat, loglik, status,
                           fail_step):  # pragma: no cover - compiled
     """:func:`forward_loglik` in the calling thread (small batches)."""
@@ -606,7 +609,7 @@ def forward_loglik_serial(x, means, stds, hearprob, evidence, startprob, transma
                  0, x.shape[0])
 
 
-@njit(cache=True)
+@kernel()
 def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_startprob,
                       log_transmat_t, path):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
@@ -654,7 +657,7 @@ def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_s
     return best, STATUS_OK, -1
 
 
-@njit(cache=True)
+@kernel()
 def _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat, paths, logprob,
                    status, fail_step, lo, hi):  # pragma: no cover - compiled
     has_evidence = evidence.shape[0] > 0
@@ -667,7 +670,7 @@ def _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat
         fail_step[b] = where
 
 
-@njit(cache=True, parallel=True)
+@kernel(parallel=True)
 def viterbi(x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths, logprob,
             status, fail_step):  # pragma: no cover - compiled
     """Most likely state path per sequence (log space), its log-probability, status.
@@ -680,7 +683,7 @@ def viterbi(x, means, stds, hearprob, evidence, log_startprob, log_transmat, pat
                        logprob, status, fail_step, b, b + 1)
 
 
-@njit(cache=True)
+@kernel()
 def viterbi_serial(x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths,
                    logprob, status, fail_step):  # pragma: no cover - compiled
     """:func:`viterbi` in the calling thread (small batches)."""
@@ -699,7 +702,7 @@ def use_parallel(n_batch: int, n_steps: int, n_states: int) -> bool:
     return n_batch > 1 and n_batch * n_steps * n_states * n_states >= PARALLEL_MIN_WORK
 
 
-@njit(cache=True)
+@kernel()
 def params_valid(startprob, transmat, means, stds, row_tol):  # pragma: no cover - compiled
     """True when the (already shape-checked) parameters form a valid model.
 
