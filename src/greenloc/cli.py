@@ -730,11 +730,25 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
                            state=state_dir,
                            username=username, password_file=password_file, insecure=insecure,
                            clock=clock, devices=ids, ca_file=ca_file,  # type: ignore[arg-type]
-                           bootstrap=rule)
+                           bootstrap=rule, prepare=_kernel_cache_in)
     summary = run_service(options)
     plays = ", ".join(f"{d}: {n}" for d, n in summary["devices"].items()) or "none"
     click.echo(f"serve: stopped; plays per device: {plays}; accepted {summary['accepted']}, "
                f"dropped {summary['dropped']}")
+
+
+KERNEL_CACHE_DIR = "numba-cache"
+"""The folder of serve's state folder that holds numba's cache when numba has none."""
+
+
+def _kernel_cache_in(state: Path) -> str:
+    """Cache the compiled kernels in ``state``/numba-cache when numba found no folder for
+    them (NUMBA_CACHE_DIR, the package's __pycache__, the user's cache); where they are
+    cached, for the log."""
+    from greenloc.hmm import kernel_cache
+
+    kernel_cache.use_folder(state / KERNEL_CACHE_DIR)
+    return kernel_cache.describe()
 
 
 @main.command()
@@ -744,12 +758,13 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
               required=True, help="The recording's deployment.toml.")
 @click.option("--device", required=True, metavar="ID", help="The device id to send as.")
 @click.option("--speed", type=float, default=1.0, show_default=True,
-              help="Times real time (100: a minute in 0.6 s).")
+              help="Times real time (100: a minute in 0.6 s), in [0.001, 1e6].")
 @click.option("--no-sync", is_flag=True,
               help="Do not wait for the service at each play's end (nor for it to be "
                    "online).")
 @click.option("--sync-timeout", type=float, default=30.0, show_default=True,
-              help="Seconds to wait for the service (online, each play's record).")
+              help="Seconds to wait for the service (online, each play's record), in "
+                   "(0, 3600].")
 @click.option("--no-answer", is_flag=True,
               help="Do not answer the switches' commands on their state topics (the real "
                    "Frigate or plugs do).")

@@ -84,6 +84,10 @@ class ServeOptions:
     ca_file: Path | None = None
     bootstrap: BootstrapRule = DEFAULT_RULE
     """When a bootstrap (no ``model``) ends."""
+    prepare: Callable[[Path], str] | None = None
+    """Called with the state folder once the broker has answered, before the engine is
+    built (and compiles); the line it returns is logged. The command line points numba's
+    cache into the state folder with it."""
 
 
 PLAY_WORK_SLICE_S = 0.01
@@ -191,6 +195,7 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     StateDir.check_resumable(options.state, setup.deployment)
     # the TLS files, the credentials and the broker checked before anything is written
     probe(broker, credentials, options.ca_file)
+    prepared = None if options.prepare is None else options.prepare(Path(options.state))
     holder: dict[str, Link] = {}
 
     def publish(topic: str, payload: str, *, retain: bool = False, qos: int = 0) -> None:
@@ -215,6 +220,8 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     try:
         log(f"pid {os.getpid()}, state {options.state}, devices {', '.join(patterns)}, "
             f"clock {options.clock}, {len(engine.tracks)} device(s) resumed")
+        if prepared:
+            log(prepared)
         if engine.bootstrap is not None:
             rule = engine.bootstrap.rule
             log(f"no model: bootstrapping, the oracles on until every location they cover "
