@@ -375,3 +375,16 @@ def test_serve_refuses_another_deployments_state_folder_before_connecting(
     _one_line(_serve(home, _nowhere(), state, tmp_path), "belongs to another deployment",
               "deployment differ")
     assert _snapshot(state) == before
+
+
+@pytest.mark.parametrize(("option", "value"), [
+    ("--sync-timeout", "nan"), ("--sync-timeout", "-1"), ("--sync-timeout", "0"),
+    ("--sync-timeout", "inf"), ("--sync-timeout", "1e9"), ("--speed", "nan"),
+    ("--speed", "0"), ("--speed", "-5"), ("--speed", "inf"), ("--speed", "1e-9")])
+def test_replay_refuses_unbounded_waits_before_connecting(option: str, value: str,
+                                                          home: dict[str, Path],
+                                                          tmp_path: Path) -> None:
+    began = time.monotonic()
+    line = _one_line(_replay(home, _nowhere(), tmp_path, option, value), option, "must be in")
+    assert f"got {float(value)}" in line and "broker" not in line
+    assert time.monotonic() - began < 10

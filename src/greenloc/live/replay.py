@@ -66,6 +66,10 @@ from greenloc.live.mqtt import (
 from greenloc.live.topics import Template
 
 _TICK, _ORACLE, _RSS = 0, 1, 2
+SPEED_RANGE = (1e-3, 1e6)
+"""``--speed``'s bounds, times real time."""
+MAX_SYNC_TIMEOUT_S = 3600.0
+"""``--sync-timeout``'s bound: the longest a replay waits for the service at a time."""
 
 
 @dataclass(frozen=True)
@@ -229,8 +233,13 @@ class SwitchPlayer:
 
 def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Publish the recording; the counts of what was sent."""
-    if not options.speed > 0:
-        raise GreenlocError(f"--speed must be > 0, got {options.speed}")
+    lo, hi = SPEED_RANGE
+    if not lo <= options.speed <= hi:
+        raise GreenlocError(f"--speed must be in [{lo:g}, {hi:g}] times real time, got "
+                            f"{options.speed}")
+    if not 0.0 < options.sync_timeout_s <= MAX_SYNC_TIMEOUT_S:
+        raise GreenlocError(f"--sync-timeout must be in (0, {MAX_SYNC_TIMEOUT_S:g}] seconds, "
+                            f"got {options.sync_timeout_s}")
     device = check_device_pattern(options.device)
     if device != options.device or any(ch in device for ch in "*?["):
         raise GreenlocError(f"--device {options.device!r}: a replay plays one device; give "
