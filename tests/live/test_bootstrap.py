@@ -143,10 +143,15 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert progress["energy_j"] == pytest.approx(booted["energy_j"] - FOUND_ON_J, rel=1e-12)
     assert progress["windows"] == booted["windows"]
     assert min(progress["windows"].values()) >= RULE.min_windows
-    # no estimate during the bootstrap; a record of each of its plays (the replay waits
-    # on them), every estimate after it
+    # an estimate every window, during the bootstrap the oracles' or the prior's (marked
+    # so); a record of each of its plays (the replay waits on them)
     estimates = [json.loads(p) for t, p in loop.published if t.endswith("/location")]
-    assert {e["play"] for e in estimates} == set(range(9, 20))
+    assert {e["play"] for e in estimates} == set(range(20))
+    during = [e for e in estimates if e["play"] < 9]
+    assert len(during) == 9 * int(synth.PLAY_S / synth.WINDOW_S)
+    assert {e["source"] for e in during} == {"oracle", "prior"}
+    assert all(e["probability"] == 1.0 for e in during if e["source"] == "oracle")
+    assert not any("source" in e for e in estimates if e["play"] >= 9)
     records = [json.loads(p) for t, p in loop.published if t.endswith("/play")]
     assert [r["play"] for r in records if r.get("bootstrap")] == list(range(9))
     assert (state / MODEL_DIR / "localiser.npz").is_file()

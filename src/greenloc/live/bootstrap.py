@@ -4,23 +4,28 @@ Until the first model exists every device is a :class:`BootstrapTrack`: the
 oracles stay on, each of its plays is assembled by the recording reader's rules
 (as a localised play would be) and its RSS, hard oracles' states (a user's
 correction winning in its windows) and weak oracles' states go to the
-:class:`~greenloc.localiser.bootstrap.BootstrapEvidence`; no estimate is
-published. After each play :class:`Bootstrap` asks the
-:class:`~greenloc.localiser.bootstrap.BootstrapRule` whether every oracle-covered
-location has enough evidence (or the time limit passed); then it fits the first
-model (:meth:`~greenloc.localiser.bootstrap.BootstrapEvidence.fit`, the project's
-one fit), writes it as a model folder ``STATE/model`` and hands every device to a
-:class:`~greenloc.live.device.DeviceTrack` built from it from its open play on: the
-controller takes over as for a device first seen then. The evidence, the plays and
-the bootstrap's oracle time and joules are checkpointed after each play in
-``STATE/bootstrap.npz`` (a restart mid-bootstrap resumes it; the journal replays the
+:class:`~greenloc.localiser.bootstrap.BootstrapEvidence`. Every window's estimate is
+published meanwhile: the location a hard oracle or a correction gives in it
+(``"source": "oracle"``), else the geometry's prior
+(:class:`~greenloc.localiser.prior.PriorFilter`, ``"source": "prior"``). After each
+play :class:`Bootstrap` asks the :class:`~greenloc.localiser.bootstrap.BootstrapRule`
+whether every oracle-covered location has enough evidence (or the time limit
+passed); then it fits the first model
+(:meth:`~greenloc.localiser.bootstrap.BootstrapEvidence.fit`, the project's one fit)
+off the message loop, in a thread, and as soon as it is done (at the latest when the
+next play ends, which it then waits for) writes it as a model folder ``STATE/model``
+and hands every device to a :class:`~greenloc.live.device.DeviceTrack` built from it,
+from the play after the one the rule ended: the controller takes over as for a
+device first seen then. The evidence, the plays and the bootstrap's oracle time and
+joules are checkpointed after each play in ``STATE/bootstrap.npz`` (a restart
+mid-bootstrap resumes it; the journal replays the
 rest) and kept there once it is done.
 """
 
 from __future__ import annotations
 
 import json
-import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,11 +39,12 @@ from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.tracking import Tracking
-from greenloc.live.windowing import PlayData, RssSums
+from greenloc.live.windowing import PlayData, RssSums, assemble_play
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder
 from greenloc.localiser.bootstrap import BootstrapEvidence, BootstrapRule, covered_locations
 from greenloc.localiser.folder import evidence_info, fit_info, oracles_info
-from greenloc.observations import NO_LABEL, with_corrections
+from greenloc.localiser.prior import PriorFilter
+from greenloc.observations import NO_LABEL, symmetric_weak_table, with_corrections
 
 BOOTSTRAP_FILE = "bootstrap.npz"
 MODEL_DIR = "model"
@@ -103,7 +109,7 @@ class BootstrapTrack(DeviceTrack):
     """
 
     def __init__(self, device: str, play: int, play_windows: int, n_aps: int,
-                 evidence: BootstrapEvidence) -> None:
+                 evidence: BootstrapEvidence, prior: PriorFilter) -> None:
         # no localiser and no controller until the first model exists: the parts of a
         # DeviceTrack that the tracking core and the corrections use
         self.device = device
@@ -116,6 +122,10 @@ class BootstrapTrack(DeviceTrack):
         self.live: list[WindowEstimate] = []
         self.corrections: list[tuple[float, float, int]] = []
         self.evidence = evidence
+        self.prior = prior
+        self.assemble: Callable[[int, RssSums], PlayData] | None = None
+        """The open play so far by the recording reader's rules (the tracking core's
+        :func:`~greenloc.live.windowing.assemble_play`; set by :class:`BootstrapTracking`)."""
 
     @property
     def plays_done(self) -> int:
@@ -123,10 +133,19 @@ class BootstrapTrack(DeviceTrack):
         return 0
 
     def close_window(self, window: int, time_s: float) -> WindowEstimate:
-        """No model: the window's estimate is no location (not published)."""
+        """The window's estimate without a model: the location a hard oracle or a
+        correction gives in it, else the prior's (:class:`PriorFilter`, which carries
+        on from play to play)."""
         if window == 0:
             self.live = []
-        return WindowEstimate(self.open_play, window, time_s, NO_LABEL, math.nan)
+        hard, weak = NO_LABEL, NO_LABEL
+        if self.assemble is not None:
+            data = self.assemble(self.open_play, self.sums)
+            taught = int(self.taught(data)[window])
+            hard = taught if taught != NO_LABEL else int(data.oracle_states[window])
+            weak = int(data.weak_states[window])
+        loc, prob, probs, source = self.prior.step(self.sums.window_mean(window), weak, hard)
+        return WindowEstimate(self.open_play, window, time_s, loc, prob, probs, source)
 
     def close_play(self, data: PlayData, booking: dict[str, Any],
                    locations: tuple[str, ...]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -174,10 +193,22 @@ class BootstrapTracking(Tracking):
             return super()._new_track(device)
         play = self.open_play
         track = BootstrapTrack(device, play, self.play_windows, len(self.deployment.ap_names),
-                               self.bootstrap.evidence)
+                               self.bootstrap.evidence, self.bootstrap.prior())
+        track.assemble = self._assemble
         self.tracks[device] = track
         self.sink.device_added(device, play)
         return track
+
+    def resume(self, origin_s: float | None, tracks: list[DeviceTrack]) -> None:
+        """As :meth:`Tracking.resume`; the bootstrap's devices read the oracles here."""
+        super().resume(origin_s, tracks)
+        for track in tracks:
+            if isinstance(track, BootstrapTrack):
+                track.assemble = self._assemble
+
+    def _assemble(self, play: int, sums: RssSums) -> PlayData:
+        assert self.grid is not None
+        return assemble_play(self.deployment, self.grid, play, sums, self.oracles, None)
 
 
 class Bootstrap:
@@ -325,5 +356,15 @@ class Bootstrap:
         """The devices of a bootstrap in progress, each from its next play."""
         if self.done:
             return []
-        return [BootstrapTrack(d, p, play_windows, n_aps, self.evidence)
+        return [BootstrapTrack(d, p, play_windows, n_aps, self.evidence, self.prior())
                 for d, p in sorted(self.next_play.items())]
+
+    def prior(self) -> PriorFilter:
+        """A device's estimate until the first model (:mod:`greenloc.localiser.prior`),
+        the weak sensors weighed by ``[live] pir_hit_prob``'s table, else the symmetric
+        sensor of the fit's ``weak_hit_prob`` (none with ``weak_model = "none"``)."""
+        dep, fit = self.deployment, self.plan.settings.fit
+        table = self.plan.pir_table
+        if table is None and fit.weak_model != "none" and dep.n_locations > 1:
+            table = symmetric_weak_table(dep.n_locations, fit.weak_hit_prob)
+        return PriorFilter(dep.coords_m, dep.ap_positions_m, dep.timing.window_seconds, table)

@@ -47,6 +47,9 @@ class WindowEstimate:
     probability: float
     probabilities: NDArray[np.float64] | None = None
     """The whole filtering distribution over the locations (None: not kept)."""
+    source: str | None = None
+    """During the bootstrap, where it comes from: ``"oracle"`` (a hard oracle or a
+    correction places the person) or ``"prior"`` (:mod:`greenloc.localiser.prior`)."""
 
 
 class DeviceTrack:

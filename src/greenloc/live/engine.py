@@ -293,12 +293,9 @@ class Engine:
             self.switch_cameras()
 
     def estimate(self, track: DeviceTrack, estimate: WindowEstimate) -> None:
-        """Publish a window's live estimate, while the device is present (none while it
-        bootstraps: it is announced, so that its select takes corrections)."""
+        """Publish a window's live estimate, while the device is present (while it
+        bootstraps, the oracles' or the prior's: :class:`BootstrapTrack`)."""
         if self._replaying:
-            return
-        if isinstance(track, BootstrapTrack):
-            self.presence.update(track.device, estimate.time_s + self.tracking.window_s)
             return
         if self.presence.update(track.device, estimate.time_s + self.tracking.window_s):
             self.estimates.window(track.device, estimate, track.upcoming_on)

@@ -63,6 +63,8 @@ class Estimates:
             doc["probabilities"] = dict(zip(self.locations,
                                             estimate.probabilities.round(6).tolist(),
                                             strict=True))
+        if estimate.source is not None:
+            doc["source"] = estimate.source
         self.publish(self.config.topic(device, "location"), json.dumps(doc), retain=True)
 
     def clear(self, device: str) -> None:
