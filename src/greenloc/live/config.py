@@ -7,7 +7,6 @@ Zigbee2MQTT door contacts). See ``docs/live.md`` for the table with every key.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -227,10 +226,24 @@ def _name_map(key: str, value: object, known: tuple[str, ...], what: str,
     return out
 
 
+_DAY_S = 86_400.0
+NUMBER_RANGES: dict[str, tuple[float, float]] = {
+    "max_devices": (1, 10_000), "confirm_tries": (1, 100), "teach_per_minute": (1, 600),
+    "announce_nodes": (1, 1_000),
+    "confirm_seconds": (0.1, 3_600.0), "stats_seconds": (0.1, _DAY_S),
+    "door_hold_seconds": (0.001, 3_600.0), "teach_seconds": (0.001, _DAY_S),
+    "announce_seconds": (0.001, 3_600.0), "max_clock_jump_seconds": (0.001, 30 * _DAY_S),
+    "silence_warning_seconds": (0.001, 30 * _DAY_S), "away_seconds": (0.001, 30 * _DAY_S),
+    "forget_seconds": (0.001, 365 * _DAY_S)}
+"""The bounds of every ``[live]`` number (counts; seconds): the work stays finite."""
+
+
 def _number(key: str, value: object, where: str, *, integer: bool = False) -> float:
+    lo, hi = NUMBER_RANGES[key]
     if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not math.isfinite(value) or value <= 0:
-        raise GreenlocError(f"{where}: {key} must be a positive number, got {value!r}")
+            or not lo <= value <= hi:  # NaN fails both
+        raise GreenlocError(f"{where}: {key} must be a number in [{lo:g}, {hi:g}], got "
+                            f"{value!r}")
     if integer and not float(value).is_integer():
         raise GreenlocError(f"{where}: {key} must be a whole number, got {value!r}")
     return float(value)
