@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+import greenloc.live.bootstrap as bootstrap_module
 from greenloc.cli import main
 from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
@@ -272,3 +274,42 @@ def test_serve_without_a_model_bootstraps_through_mosquitto(
     assert any(not p["done"] and p["missing"] for p in progress)  # progress shown on the way
     estimates = [json.loads(p) for p in observer.messages[f"greenloc/{synth.DEVICE}/location"]]
     assert estimates and min(e["play"] for e in estimates) == 9
+
+
+def test_the_first_fit_runs_off_the_message_loop(
+        plain_home: dict[str, Path], booted_run: RunResult, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A fit that takes 2 s (numba compiling, say) blocks no message: the devices go to
+    the model mid-play once it is done, with the run's plays all the same."""
+    fit = bootstrap_module.fit_sequences
+
+    def slow_fit(*args: Any, **kwargs: Any) -> Any:
+        time.sleep(2.0)
+        return fit(*args, **kwargs)
+
+    monkeypatch.setattr(bootstrap_module, "fit_sequences", slow_fit)
+    state = tmp_path / "state"
+    loop = _BootLoop(plain_home, state)
+    handle, spent = loop.engine.handle, []
+
+    def timed(*args: Any) -> None:
+        start = time.perf_counter()
+        handle(*args)
+        spent.append(time.perf_counter() - start)
+
+    loop.engine.handle = timed  # type: ignore[method-assign]
+    cut = next(i for i, e in enumerate(loop.events) if e.t >= 1000.0 + 30.0 * 9 + 10.0)
+    loop.run(loop.events[:cut])  # the rule ended the bootstrap at play 8: fitting
+    boot = loop.engine.bootstrap
+    assert boot is not None and boot.fitting is not None and not boot.done
+    deadline = time.monotonic() + 60
+    while not boot.fitting.done() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    loop.run(loop.events[cut:])
+    loop.engine.close()
+    assert boot.done and max(spent) < 1.0, max(spent)
+    assert_same_as_run(state, booted_run)
+    play9 = [json.loads(p) for t, p in loop.published
+             if t.endswith("/location") and json.loads(p)["play"] == 9]
+    assert play9[0]["source"] in ("oracle", "prior") and "source" not in play9[-1]
+    assert any("bootstrap done after play 8" in line for line in loop.logged)

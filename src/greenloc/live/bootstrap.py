@@ -25,23 +25,30 @@ rest) and kept there once it is done.
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.atomic import write_with
-from greenloc.controller import S1, ControllerSettings, Settings
+from greenloc.controller import S1, Settings
 from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack, WindowEstimate
-from greenloc.live.tracking import Tracking
+from greenloc.live.tracking import Sink, Tracking
 from greenloc.live.windowing import PlayData, RssSums, assemble_play
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder
-from greenloc.localiser.bootstrap import BootstrapEvidence, BootstrapRule, covered_locations
+from greenloc.localiser.bootstrap import (
+    BootstrapEvidence,
+    BootstrapRule,
+    covered_locations,
+    fit_sequences,
+)
 from greenloc.localiser.folder import evidence_info, fit_info, oracles_info
 from greenloc.localiser.prior import PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table, with_corrections
@@ -170,6 +177,14 @@ class BootstrapTrack(DeviceTrack):
         return record, []
 
 
+class BootstrapSink(Sink, Protocol):
+    """The engine, as the bootstrap's tracking core tells it of the hand-over."""
+
+    def handed_over(self, result: ModelFolder | GreenlocError) -> None:
+        """The devices went to the first model (``result``), or its fit failed."""
+        ...
+
+
 class BootstrapTracking(Tracking):
     """The tracking core whose new devices are :class:`BootstrapTrack` until the
     bootstrap hands over (``bootstrap.done``), then ordinary ones from its model.
@@ -187,6 +202,31 @@ class BootstrapTracking(Tracking):
                  initial: AdaptiveLocaliser | None, *args: Any, **kwargs: Any) -> None:
         super().__init__(deployment, initial, *args, **kwargs)  # type: ignore[arg-type]
         self.bootstrap = bootstrap
+
+    def _close_window(self, window: int) -> None:
+        if self.bootstrap.fitting is not None and self.bootstrap.fitting.done() \
+                and not self.due:
+            self._hand_over(window, wait=False)
+        super()._close_window(window)
+
+    def _close_play(self, play: int, deadline: float | None) -> bool:
+        boot = self.bootstrap
+        if boot.fitting is not None and boot.fit_play is not None and play > boot.fit_play:
+            self._hand_over(self.next_window, wait=True)
+        return super()._close_play(play, deadline)
+
+    def _hand_over(self, window: int, wait: bool) -> None:
+        """The devices to the first model if its fit is done (``wait``: once it is); the
+        engine is told (:meth:`BootstrapSink.handed_over`), or of the fit's error."""
+        sink = cast(BootstrapSink, self.sink)
+        try:
+            model = self.bootstrap.take(wait)
+        except GreenlocError as exc:
+            sink.handed_over(exc)
+            return
+        if model is not None:
+            self.bootstrap.hand_over(self, model, window)
+            sink.handed_over(model)
 
     def _new_track(self, device: str) -> DeviceTrack:
         if self.bootstrap.done:
@@ -237,8 +277,15 @@ class Bootstrap:
         self.done = False
         self.next_play: dict[str, int] = {}
         """Device -> its next play, as of the last checkpoint."""
+        self.fitting: Future[ModelFolder] | None = None
+        """The first model's fit, running (:meth:`start_fit`)."""
+        self.fit_play: int | None = None
+        """The play after which it started: the model takes the next one."""
         if self.path.is_file():
             self._load()
+            if not self.done and self.next_play and self.ready():
+                # the rule ended the bootstrap at its last checkpointed play: fit again
+                self.start_fit(max(self.next_play.values()) - 1)
 
     # ------------------------------------------------------------ progress
     def play_closed(self, records: list[dict[str, Any]]) -> None:
@@ -271,38 +318,74 @@ class Bootstrap:
                 "missing": [] if self.done else self.missing()}
 
     # ------------------------------------------------------------ the hand-over
-    def fit(self) -> ModelFolder:
+    def start_fit(self, play: int) -> None:
+        """Fit the first model from the evidence as it is after play ``play``, in a thread
+        (``fitting``); the devices go to it before play ``play + 1`` is processed."""
+        sequences = self.evidence.sequences()
+        progress = self.progress() | {"done": True}
+        future: Future[ModelFolder] = Future()
+
+        def work() -> None:
+            try:
+                future.set_result(self._fit(sequences, progress))
+            except BaseException as exc:  # handed to the loop by take()
+                future.set_exception(exc)
+
+        self.fitting, self.fit_play = future, play
+        threading.Thread(target=work, name="greenloc-bootstrap-fit", daemon=True).start()
+
+    def take(self, wait: bool) -> ModelFolder | None:
+        """The fitted model once the fit is done (``wait``: once it is), else None; the
+        fit's :class:`GreenlocError` is raised (the bootstrap goes on)."""
+        future = self.fitting
+        if future is None or not (wait or future.done()):
+            return None
+        self.fitting = None
+        return future.result()
+
+    def _fit(self, sequences: list[tuple[NDArray[np.float64], NDArray[np.int64],
+                                         NDArray[np.int64]]],
+             progress: dict[str, Any]) -> ModelFolder:
         """The first model as a model folder (the localiser with the settings' update
         method, the weak sensors' table: the fitted one unless ``[live] pir_hit_prob``
-        overrides it), its evidence in ``model.toml``."""
-        start = self.evidence.fit(self.deployment.coords_m, self.deployment.ap_positions_m)
+        overrides it), its evidence and the bootstrap's ``progress`` in ``model.toml``."""
+        start = fit_sequences(sequences, self.deployment.n_locations, self.plan.settings.fit,
+                              self.deployment.coords_m, self.deployment.ap_positions_m)
         localiser = AdaptiveLocaliser(start.model, self.deployment.coords_m,
                                       method=self.plan.settings.method.build())
         dep = self.deployment
         info = {"model": {"deployment": dep.name, "locations": list(dep.locations),
                           "access_points": list(dep.ap_names),
                           "oracles": oracles_info(dep.oracle_info),
-                          "bootstrap": self.progress() | {"done": True},
+                          "bootstrap": progress,
                           "prior": start.prior,
                           "evidence": evidence_info(dep.locations, start.evidence),
                           "fit": fit_info(start.model)}}
         table = start.weak_table if self.plan.pir_table is None else self.plan.pir_table
         return ModelFolder(localiser, table, info)
 
-    def hand_over(self, tracking: Tracking, model: ModelFolder,
-                  settings: ControllerSettings) -> None:
-        """Every device to a track of the first model, from its open play on."""
+    def hand_over(self, tracking: Tracking, model: ModelFolder, window: int) -> None:
+        """Every device to a track of the first model, from its play waiting to be
+        processed, else its open play on; ``window``: the tracking core's next window to
+        close (the open play's windows before it are run through the new track's filter,
+        so that its live estimates are those of a track that had the whole play)."""
         self.done = True
         tracking.initial = model.localiser
         tracking.weak_table = model.weak_table
+        pw, grid = tracking.play_windows, tracking.grid
         for device, old in list(tracking.tracks.items()):
             if not isinstance(old, BootstrapTrack):
                 continue
-            track = DeviceTrack.new(device, model.localiser, settings, old.open_play,
-                                    tracking.play_windows, len(self.deployment.ap_names))
+            track = DeviceTrack.new(device, model.localiser, tracking.settings, old.next_play,
+                                    pw, len(self.deployment.ap_names))
+            track.open_play, track.closing = old.open_play, old.closing
             track.sums, track.corrections = old.sums, old.corrections
-            track.played = old.played
+            track.played, track.away = old.played, old.away
             tracking.tracks[device] = track
+            if old.closing is None and grid is not None:
+                first = old.open_play * pw
+                for k in range(window - first):
+                    track.close_window(k, grid.window_start(first + k))
 
     # ------------------------------------------------------------ checkpoint
     def snapshot(self) -> dict[str, Any]:

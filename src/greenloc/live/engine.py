@@ -50,7 +50,7 @@ from greenloc.live.publishers import (
 )
 from greenloc.live.stats import Stats
 from greenloc.live.tracking import Tracking
-from greenloc.localiser import AdaptiveLocaliser, save_model_folder
+from greenloc.localiser import AdaptiveLocaliser, ModelFolder, save_model_folder
 
 
 class Engine:
@@ -346,31 +346,38 @@ class Engine:
 
     def _bootstrap_play(self, play: int, records: list[dict[str, Any]]) -> None:
         """A bootstrap play is over: checkpoint the evidence; when the rule says so, fit
-        the first model, save it, and hand the devices over to it."""
+        the first model off the loop (:meth:`Bootstrap.start_fit`: the devices go to it,
+        :meth:`handed_over`, before the next play is processed)."""
         boot = self.bootstrap
         assert boot is not None
         boot.play_closed(records)
-        if boot.ready():
-            try:
-                model = boot.fit()
-            except GreenlocError as exc:
-                if not self._replaying:
-                    self.log(f"bootstrap: cannot fit yet ({exc}); the oracles stay on")
-            else:
-                boot.hand_over(self.tracking, model, self._settings)
-                def save() -> None:
-                    save_model_folder(boot.model_dir, model)
-
-                self.writer.call(save)
-                if not self._replaying:
-                    progress = boot.progress()
-                    self.log(f"bootstrap done after play {play}: {progress['plays']} plays, "
-                             f"oracles on {progress['oracle_seconds']:.0f} s, "
-                             f"{progress['energy_j']:.0f} J; windows per location "
-                             f"{progress['windows']}; the first model is in "
-                             f"{boot.model_dir}, the controller takes over")
+        if boot.fitting is None and boot.ready():
+            boot.start_fit(play)
         snapshot = boot.snapshot()
         self.writer.call(lambda: boot.save(snapshot))
+
+    def handed_over(self, result: ModelFolder | GreenlocError) -> None:
+        """The bootstrap's devices went to the first model: save it and the bootstrap's
+        checkpoint (done); or its fit failed, and the oracles stay on."""
+        boot = self.bootstrap
+        assert boot is not None
+        if isinstance(result, GreenlocError):
+            if not self._replaying:
+                self.log(f"bootstrap: cannot fit yet ({result}); the oracles stay on")
+            return
+        def save() -> None:
+            save_model_folder(boot.model_dir, result)
+
+        self.writer.call(save)
+        snapshot = boot.snapshot()
+        self.writer.call(lambda: boot.save(snapshot))
+        if not self._replaying:
+            progress = boot.progress()
+            self.log(f"bootstrap done after play {boot.fit_play}: {progress['plays']} plays, "
+                     f"oracles on {progress['oracle_seconds']:.0f} s, "
+                     f"{progress['energy_j']:.0f} J; windows per location "
+                     f"{progress['windows']}; the first model is in "
+                     f"{boot.model_dir}, the controller takes over")
 
     def book(self, play: int, start_s: float, end_s: float) -> Booking:
         """The oracles' time on in the play from the switches' confirmed states, the

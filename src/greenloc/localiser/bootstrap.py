@@ -189,12 +189,21 @@ class BootstrapEvidence:
         """The first model, fitted from the plays' oracle evidence (no labels); with the
         locations' ``coords_m`` and the APs' positions (a deployment's), the fit's
         path-loss prior for the locations no oracle covers."""
-        seqs = self.sequences()
-        if not seqs:
-            raise GreenlocError("the bootstrap has no play to fit on")
-        return fit_starting_model([x for x, _, _ in seqs],
-                                  [np.full(h.shape, NO_LABEL, dtype=np.int64)
-                                   for _, h, _ in seqs],
-                                  [w for _, _, w in seqs], self.n_states, self.settings,
-                                  oracle_states=[h for _, h, _ in seqs], coords_m=coords_m,
-                                  ap_positions_m=ap_positions_m)
+        return fit_sequences(self.sequences(), self.n_states, self.settings, coords_m,
+                             ap_positions_m)
+
+
+def fit_sequences(sequences: Sequence[tuple[FloatArray, IntArray, IntArray]], n_states: int,
+                  settings: FitSettings, coords_m: ArrayLike | None = None,
+                  ap_positions_m: Sequence[Sequence[float] | None] | None = None
+                  ) -> StartingModel:
+    """The first model from :meth:`BootstrapEvidence.sequences` (a copy, so that a thread
+    can fit it while the bootstrap goes on): the oracles' evidence, no labels."""
+    if not sequences:
+        raise GreenlocError("the bootstrap has no play to fit on")
+    return fit_starting_model([x for x, _, _ in sequences],
+                              [np.full(h.shape, NO_LABEL, dtype=np.int64)
+                               for _, h, _ in sequences],
+                              [w for _, _, w in sequences], n_states, settings,
+                              oracle_states=[h for _, h, _ in sequences], coords_m=coords_m,
+                              ap_positions_m=ap_positions_m)
