@@ -241,7 +241,11 @@ LIVE_PLAYS = RecordSchema(
     (_DEVICE, _PLAY["play"],
      _col("start_s", "float64", "s", "Start of the play (service clock)."),
      _col("end_s", "float64", "s", "End of the play (service clock)."),
-     *(_PLAY[n] for n in ("mode", "action", "error_t", "boost", "reward", "oracles_on",
+     _col("mode", "object", "", "S1 (oracles on) or S2 (RSS only): the MDP state of a "
+          "controller play; away: no reading of the device in the play (not a controller "
+          "play: nothing learned, the mode kept); gap: the plays from start_s to end_s that "
+          "the service missed (down), one row."),
+     *(_PLAY[n] for n in ("action", "error_t", "boost", "reward", "oracles_on",
                           "oracle_seconds", "n_oracle_labels")),
      _col("n_packets", "int64", "", "RSS readings of the play."),
      *(_PLAY[n] for n in ("play_seconds", "energy_j", "energy_always_on_j",

@@ -190,6 +190,8 @@ class Observer:
     client: paho.Client
     messages: dict[str, list[bytes]] = field(default_factory=lambda: defaultdict(list))
     retained: dict[str, bool] = field(default_factory=dict)
+    arrived: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    """Topic -> the monotonic time each of its messages arrived."""
     lock: threading.Condition = field(default_factory=threading.Condition)
 
     def wait(self, what: Callable[[], bool], timeout: float, why: str) -> None:
@@ -223,6 +225,7 @@ def observe() -> Iterator[Callable[[Broker], Observer]]:
         def on_message(_c: object, _u: object, m: paho.MQTTMessage) -> None:
             with obs.lock:
                 obs.messages[m.topic].append(bytes(m.payload))
+                obs.arrived[m.topic].append(time.monotonic())
                 obs.retained[m.topic] = bool(m.retain)
                 obs.lock.notify_all()
 

@@ -256,7 +256,9 @@ class Switchboard:
         self.confirm_s = config.confirm_seconds
         self.tries = config.confirm_tries
         self.wanted: bool | None = None
-        """The state last asked for (None before the first)."""
+        """The state last asked for (None: the safe states)."""
+        self.asked = False
+        """Whether anything was asked yet."""
         self.confirmed: dict[str, bool | None] = {s.name: None for s in self.switches}
         self.pending: dict[str, _Pending] = {}
         self.timeline: dict[str, list[tuple[float, bool]]] = {s.name: [] for s in self.switches}
@@ -269,20 +271,25 @@ class Switchboard:
         return sorted(self.by_state)
 
     # ------------------------------------------------------------ commands
-    def switch(self, wanted: bool, now_s: float, force: bool = False) -> None:
-        """Ask every switch for ``wanted`` when it differs from the state asked last (or
+    def switch(self, wanted: bool | None, now_s: float, force: bool = False) -> None:
+        """Ask every switch for ``wanted`` (None: its safe state, ``[live] safe_state``; a
+        ``leave`` switch is not commanded) when it differs from what was asked last (or
         ``force``, after a reconnection); each is then waited for."""
-        if wanted == self.wanted and not force:
+        if wanted == self.wanted and not force and self.asked:
             return
-        self.wanted = wanted
-        if not self.switches:
+        self.wanted, self.asked = wanted, True
+        targets = [(s, wanted if wanted is not None else s.safe == "on")
+                   for s in self.switches if wanted is not None or s.safe != "leave"]
+        if not targets:
             return
-        for s in self.switches:  # all waited for before any answer can come
-            self.pending[s.name] = _Pending(wanted, 1, now_s + self.confirm_s)
-        for s in self.switches:
-            self.publish(*s.command(wanted), qos=1)
-        self.log(f"switches {'on' if wanted else 'off'}: asked of "
-                 f"{', '.join(s.name for s in self.switches)}; waiting for their state")
+        for s, on in targets:  # all waited for before any answer can come
+            self.pending[s.name] = _Pending(on, 1, now_s + self.confirm_s)
+        for s, on in targets:
+            self.publish(*s.command(on), qos=1)
+        what = "to their safe state (no device present)" if wanted is None else \
+            "on" if wanted else "off"
+        self.log(f"switches {what}: asked of {', '.join(s.name for s, _ in targets)}; "
+                 "waiting for their state")
 
     def _send(self, s: Switch, on: bool, tries: int, now_s: float) -> None:
         self.pending[s.name] = _Pending(on, tries, now_s + self.confirm_s)

@@ -129,6 +129,12 @@ class LiveConfig:
     forget_seconds : float
         A device not heard for this long is removed from Home Assistant (empty retained
         discovery configs) until it is heard again.
+    announce_nodes : int
+        A device is announced to Home Assistant (discovery, presence) once readings of it
+        came from this many access points (at most the deployment's) within
+        ``announce_seconds``: one stray reading creates no entity.
+    announce_seconds : float
+        See ``announce_nodes``.
     teach_seconds : float
         The span of a correction that gives none (``<base>/<device>/teach``, a location
         name alone): the last this many seconds up to its time.
@@ -167,6 +173,8 @@ class LiveConfig:
     safe_state: dict[str, str] = field(default_factory=dict)
     away_seconds: float = 30.0
     forget_seconds: float = 3600.0
+    announce_nodes: int = 2
+    announce_seconds: float = 5.0
     teach_seconds: float = 10.0
     teach_per_minute: int = 6
     confirm_seconds: float = 5.0
@@ -304,7 +312,7 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
         if not isinstance(devices, list) or not all(isinstance(d, str) for d in devices):
             raise GreenlocError(f"{where}: devices must be a list of device ids or patterns")
         values["devices"] = tuple(check_device_pattern(d) for d in devices)
-    for key in ("max_devices", "confirm_tries", "teach_per_minute"):
+    for key in ("max_devices", "confirm_tries", "teach_per_minute", "announce_nodes"):
         if key in table:
             values[key] = int(_number(key, table[key], where, integer=True))
     if "pir_hit_prob" in table:
@@ -314,7 +322,7 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
         values["pir_hit_prob"] = float(p)
     for key in ("max_clock_jump_seconds", "stats_seconds", "door_hold_seconds",
                 "silence_warning_seconds", "away_seconds", "forget_seconds",
-                "teach_seconds", "confirm_seconds"):
+                "teach_seconds", "confirm_seconds", "announce_seconds"):
         if key in table:
             values[key] = _number(key, table[key], where)
     hard = oracle_names(deployment, CAMERA)

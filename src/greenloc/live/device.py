@@ -66,10 +66,18 @@ class DeviceTrack:
     progress : dict
         ``mode`` (the MDP state of the open play), ``action`` (the pending
         action), ``next_play`` (index of the open play on the service's grid),
-        ``played`` (a play of it was processed), ``policy``.
+        ``played`` (a play of it was processed), ``policy``, ``logged`` (rows of its
+        ``plays.csv`` so far: plays processed, away and lost), ``away`` (not heard since
+        a play of it without readings, or silent for ``[live] away_seconds``).
     play_windows, n_aps : int
         Shape of a play.
     """
+
+    away: bool = False
+    """Not heard since a play of it without readings (or a gap), or silent for ``[live]
+    away_seconds``: it asks for no oracle."""
+    plays_logged: int = 0
+    """Rows of its ``plays.csv`` so far."""
 
     def __init__(self, device: str, localiser: AdaptiveLocaliser, controller: Controller,
                  progress: dict[str, Any], play_windows: int, n_aps: int) -> None:
@@ -81,6 +89,8 @@ class DeviceTrack:
         self.next_play = int(progress["next_play"])
         self.played = bool(progress.get("played", False))
         self.policy = str(progress.get("policy", ""))
+        self.plays_logged = int(progress.get("logged", localiser.plays_done))
+        self.away = bool(progress.get("away", False))
         self.open_play = self.next_play
         self.sums = RssSums(play_windows, n_aps)
         self.closing: RssSums | None = None
@@ -132,7 +142,8 @@ class DeviceTrack:
         return LocaliserState(self.localiser, self.controller.agent, {
             "device": self.device, "mode": self.mode, "action": self.action,
             "next_play": self.next_play, "fixed_action": self.controller.fixed_action,
-            "played": self.played, "policy": self.policy})
+            "played": self.played, "policy": self.policy, "logged": self.plays_logged,
+            "away": self.away})
 
     def snapshot(self) -> LocaliserState:
         """A copy of :meth:`state` that the track's later plays do not change (for the
@@ -195,7 +206,13 @@ class DeviceTrack:
     def close_play(self, data: PlayData, booking: dict[str, Any],
                    locations: tuple[str, ...]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """Process the waiting play (one Algorithm-1 step), learn, choose; its record (with
-        ``booking``, the device's share of the home's energy) and its per-window rows."""
+        ``booking``, the device's share of the home's energy) and its per-window rows.
+
+        A play without a reading of the device is no controller play: the device was
+        away (or out of every node's range). It is logged as ``away``; the model, the
+        controller and the pending mode stay as they were."""
+        if data.n_packets == 0:
+            return self._away_play(data, booking), []
         state, action = self.mode, self.action
         step = sensing_step(self.localiser, data.rss_dbm, state=state, action=action,
                             oracle_states=data.oracle_states, weak_loglik=data.weak_loglik,
@@ -204,7 +221,7 @@ class DeviceTrack:
         outcome = step.outcome
         play_s = data.end_s - data.start_s
         oracle_s = play_s if step.oracles_on else 0.0
-        record = {"device": self.device, "play": self.localiser.plays_done - 1,
+        record = {"device": self.device, "play": self.plays_logged,
                   "start_s": data.start_s, "end_s": data.end_s, "mode": MODE_NAMES[state],
                   "action": action, "error_t": outcome.error_t, "boost": step.boost,
                   "reward": step.reward, "oracles_on": step.oracles_on,
@@ -223,8 +240,40 @@ class DeviceTrack:
                          "live_probability": math.nan if est is None else est.probability})
         self.mode, self.action = step.next_state, next_action
         self.played = True
+        self._next()
+        self.filter = ForwardFilter(self.localiser.model)
+        return record, rows
+
+    def _next(self) -> None:
+        """On to the next play: the waiting one is logged."""
+        self.plays_logged += 1
         self.next_play += 1
         self.closing = None
         self.live = [e for e in self.live if e.play == self.next_play]
-        self.filter = ForwardFilter(self.localiser.model)
-        return record, rows
+
+    def _away_play(self, data: PlayData, booking: dict[str, Any]) -> dict[str, Any]:
+        """The record of a play without readings (its corrections are dropped: there is
+        no RSS to learn them from); away until the next reading (unless one came in the
+        open play already)."""
+        self.take_corrections(data)
+        record = self._idle_record("away", data.start_s, data.end_s, booking)
+        self.away = self.away or self.sums.n_packets == 0
+        self._next()
+        return record
+
+    def gap_record(self, start_s: float, end_s: float,
+                   booking: dict[str, Any]) -> dict[str, Any]:
+        """The record of plays the service missed (it was down): nothing of them is
+        known, nothing is processed; the device counts as away until heard again."""
+        record = self._idle_record("gap", start_s, end_s, booking)
+        self.plays_logged += 1
+        self.away = True
+        return record
+
+    def _idle_record(self, mode: str, start_s: float, end_s: float,
+                     booking: dict[str, Any]) -> dict[str, Any]:
+        return {"device": self.device, "play": self.plays_logged, "start_s": start_s,
+                "end_s": end_s, "mode": mode, "action": self.action, "error_t": math.nan,
+                "boost": 0.0, "reward": math.nan, "oracles_on": False, "oracle_seconds": 0.0,
+                "n_oracle_labels": 0, "n_packets": 0, "play_seconds": end_s - start_s,
+                "n_taught": 0, **booking}

@@ -39,7 +39,7 @@ from greenloc.live.checkpoint import CheckpointWriter, DeviceLogs, StateDir, res
 from greenloc.live.config import LiveConfig
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.journal import HEADER, Dedup, Journal, decode, digest, encode
-from greenloc.live.messages import Correction, Ignore, Message, Reject, RssReading
+from greenloc.live.messages import Correction, Ignore, Message, Reject, RssReading, span_text
 from greenloc.live.publishers import (
     Counters,
     Discovery,
@@ -104,7 +104,8 @@ class Engine:
         self.logs = DeviceLogs(self.state)
         self.estimates = Estimates(config, deployment, publish)
         self.discovery = Discovery(config, deployment, publish)
-        self.presence = Presence(config, self.discovery, self.estimates, publish, log)
+        self.presence = Presence(config, self.discovery, self.estimates, publish, log,
+                                 len(deployment.ap_names))
         self.switches = Switchboard(config, deployment, publish, log, self.stats)
         self.status = Status(config, publish)
         self.counters = Counters(config, self.stats, self.state, self.writer, publish, log)
@@ -119,6 +120,7 @@ class Engine:
                 raise GreenlocError(f"{self.state.root}: its bootstrap is over (the model is "
                                     f"in {self.bootstrap.model_dir}); serve finds it there")
             self.counters.bootstrap = self.bootstrap.progress
+            self.discovery.bootstrap = True
             self.tracking: Tracking = BootstrapTracking(
                 self.bootstrap, deployment, None, settings, weak_table, inbox.clock,
                 config.max_devices, config.max_clock_jump_seconds, self, always_on)
@@ -151,6 +153,7 @@ class Engine:
                                                     len(deployment.ap_names))
         self.tracking.resume(doc["origin_s"], resumed)
         self._replay_journal()
+        self.presence.known.update(self.tracks)  # an earlier run may have announced them
 
     @property
     def tracks(self) -> dict[str, DeviceTrack]:
@@ -184,7 +187,7 @@ class Engine:
                 self.tracking.clock_to(message)
                 self._ingest(message)
                 if isinstance(message, RssReading):
-                    self.presence.heard[message.device] = message.t
+                    self.presence.hear(message.device, message.ap, message.t)
         finally:
             self._replaying = False
             self.tracking.defer_plays = defer
@@ -224,7 +227,7 @@ class Engine:
         self._ingest(message)
         if isinstance(message, RssReading | Correction):
             if isinstance(message, RssReading):
-                self.presence.heard[message.device] = message.t
+                self.presence.hear(message.device, message.ap, message.t)
             self.stats.accept(kind, message.device)
         else:
             self.stats.accept(kind)
@@ -244,8 +247,9 @@ class Engine:
             raise Reject("teach_unknown_device", f"device {device!r} is not tracked: no "
                          "reading of it yet", device)
         if message.end_s <= grid.play_start(track.open_play):
-            raise Reject("teach_applied", f"span {message.start_s:g}-{message.end_s:g} ends "
-                         f"before play {track.open_play}, the first not yet learned", device)
+            raise Reject("teach_applied", f"span {span_text(message.start_s, message.end_s)} "
+                         f"ends before play {track.open_play}, the first not yet learned",
+                         device)
 
     def _ingest(self, message: Message) -> None:
         """Fold a message in (checked by :meth:`_check`); a correction's span from the
@@ -287,7 +291,7 @@ class Engine:
 
     def device_added(self, device: str, play: int) -> None:
         """Switch the cameras for a new device (it is announced to Home Assistant with its
-        first estimate)."""
+        first estimate once it has shown enough evidence, ``[live] announce_nodes``)."""
         if not self._replaying:
             self.log(f"new device {device!r} from play {play}")
             self.switch_cameras()
@@ -298,7 +302,8 @@ class Engine:
         if self._replaying:
             return
         if self.presence.update(track.device, estimate.time_s + self.tracking.window_s):
-            self.estimates.window(track.device, estimate, track.upcoming_on)
+            if self.presence.shown(track.device):
+                self.estimates.window(track.device, estimate, track.upcoming_on)
 
     def windows_closed(self) -> None:
         """Send the estimates at once."""

@@ -59,6 +59,7 @@ from greenloc.live.mqtt import (
 )
 from greenloc.live.publishers import Publish
 from greenloc.live.topics import DeviceFilter
+from greenloc.live.warmup import warm_up
 from greenloc.localiser import MODEL_INFO_FILE, AdaptiveLocaliser, load_model_folder
 from greenloc.localiser.bootstrap import BootstrapRule
 from greenloc.observations import symmetric_weak_table
@@ -201,6 +202,10 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     def publish(topic: str, payload: str, *, retain: bool = False, qos: int = 0) -> None:
         holder["link"].publish(topic, payload, retain=retain, qos=qos)
 
+    if setup.initial is not None:  # compiled now, not at the first play end
+        seconds = warm_up(setup.initial, setup.deployment.timing.play_windows,
+                          setup.weak_table)
+        log(f"the play end's code is ready ({seconds:.1f} s to compile or load it)")
     engine = setup.engine(options.state, inbox, publish, log)
     engine.tracking.defer_plays = True
     client = make_client(engine.client_id, credentials, broker, options.ca_file,

@@ -45,6 +45,10 @@ class Sink(Protocol):
         """A device first seen, from play ``play``."""
         ...
 
+    def device_returned(self, device: str) -> None:
+        """A reading of a device that was away."""
+        ...
+
     def estimate(self, track: DeviceTrack, estimate: WindowEstimate) -> None:
         """A window of the device's open play ended: its live estimate."""
         ...
@@ -264,6 +268,9 @@ class Tracking:
             track = self.tracks.get(message.device)
             if track is None:
                 track = self._new_track(message.device)
+            elif track.away:
+                track.away = False
+                self.sink.device_returned(message.device)
             assert self.grid is not None
             window = self.grid.window_of(message.t) - track.open_play * self.play_windows
             track.sums.add(window, message.ap, message.rss_dbm)
@@ -287,12 +294,41 @@ class Tracking:
         if self.grid is None:
             return
         current = self.grid.window_of(now_s)
+        if self.tracks and current >= (self.open_play + 2) * self.play_windows:
+            self._jump(current)
         while self.next_window < current:
             if not self.tracks:  # nothing to close: straight to the window of now
                 self._skip_to(current)
                 return
             self._close_window(self.next_window)
             self.next_window += 1
+
+    def _jump(self, current: int) -> None:
+        """The clock jumped over one whole play or more with no message at all (the
+        service was down, or its clock stopped): the open play is closed as usual, the
+        plays in between are a gap, logged once per device and never processed (no
+        controller step, no switch), and every device is away until heard."""
+        assert self.grid is not None
+        for track in self.tracks.values():  # not heard for a play and more
+            track.away = True
+        gap_start = (self.open_play + 1) * self.play_windows
+        while self.next_window < gap_start:
+            self._close_window(self.next_window)
+            self.next_window += 1
+        self.process_due()
+        first, play = gap_start // self.play_windows, current // self.play_windows
+        start, end = self.grid.play_start(first), self.grid.play_start(play)
+        booking = self.sink.book(first, start, end)
+        shares = share_energy(self.energy, end - start, booking, list(self.tracks), [],
+                              False)
+        records = []
+        for track in self.tracks.values():
+            record = track.gap_record(start, end, shares[track.device])
+            track.skip_to(play)
+            self.sink.play_closed(track, record, [])
+            records.append(record)
+        self._skip_to(play * self.play_windows)
+        self.sink.plays_closed(play - 1, records)
 
     def _skip_to(self, window: int) -> None:
         old_play = self.open_play
@@ -375,6 +411,9 @@ class Tracking:
                    if t.closing is not None and t.next_play == play]
         start, end = self.grid.play_start(play), self.grid.play_start(play + 1)
         booking = self.sink.book(play, start, end)
+        # a device without readings in the play asked for nothing (it was away)
         return share_energy(self.energy, end - start, booking, [t.device for t in players],
-                            [t.device for t in players if t.upcoming_on],
+                            [t.device for t in players
+                             if t.upcoming_on and t.closing is not None
+                             and t.closing.n_packets > 0],
                             not any(t.played for t in self.tracks.values()))
