@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from greenloc.live.checkpoint import safe_name
+from greenloc.live.publishers import ha_key
 from tests.live import synth
 from tests.live.conftest import Broker, Observer, greenloc, replay_args, serve_args, stop
 
@@ -88,18 +89,19 @@ def test_replay_into_serve_gives_the_batch_decisions(speed: str, home: dict[str,
     assert set(locations[0]) >= {"time", "location", "probability", "mode"}
     assert {m["location"] for m in locations} <= set(synth.LOCATIONS)
     late = observe(broker)  # a client that comes later gets the retained state
-    discovery = f"homeassistant/sensor/greenloc_{safe_name(synth.DEVICE)}/config"
+    discovery = f"homeassistant/sensor/greenloc_testhome/{ha_key(synth.DEVICE)}/config"
     late.wait(lambda: {topic, discovery, "greenloc/status"} <= set(late.messages), 10,
               "the retained messages")
     assert all(late.retained[t] for t in (topic, discovery, "greenloc/status"))
     assert json.loads(late.messages[topic][0]) == locations[-1]
     config = json.loads(late.messages[discovery][0])
     assert config["state_topic"] == topic and config["availability_topic"] == "greenloc/status"
-    tracker = discovery.replace("/sensor/", "/device_tracker/")
+    tracker = discovery.replace("/sensor/", "/device_tracker/").replace("/config",
+                                                                         "_presence/config")
     presence = f"greenloc/{synth.DEVICE}/presence"
     late.wait(lambda: {tracker, presence} <= set(late.messages), 10, "the tracker")
     assert json.loads(late.messages[tracker][0])["state_topic"] == presence
-    assert late.messages[presence] == [b"home"]
+    assert late.messages[presence] == [b"not_home"]  # the clean stop
     assert set(locations[-1]["probabilities"]) == set(synth.LOCATIONS)
     assert late.messages["greenloc/status"] == [b"offline"]
     # the detectors were switched as the modes changed

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from greenloc.live.checkpoint import CheckpointWriter, StateDir, safe_name
-from greenloc.live.config import live_config
+from greenloc.live.checkpoint import CheckpointWriter, StateDir
+from greenloc.live.config import LiveConfig, live_config
 from greenloc.live.device import WindowEstimate
 from greenloc.live.publishers import (
     Counters,
@@ -18,7 +22,10 @@ from greenloc.live.publishers import (
     Estimates,
     Presence,
     Status,
+    ha_id,
+    ha_key,
     json_record,
+    with_percent,
 )
 from greenloc.live.stats import Stats
 from tests.live import synth
@@ -37,32 +44,137 @@ def test_estimates_discovery_and_status() -> None:
                                      oracles_on=False)
     topic, payload, retain, _ = sent.pop()
     assert (topic, retain) == ("home/greenloc/irk:1/location", True)
+    # no probabilities: the most probable location's coordinates (hall), no floor named
     assert json.loads(payload) == {"time": 1234.0, "location": "hall", "probability": 0.912346,
-                                   "mode": "S2", "play": 3, "window": 7}
+                                   "mode": "S2", "play": 3, "window": 7, "x": 5.0, "y": 4.0}
     Discovery(cfg, dep, sent).announce("irk:1")
-    object_id = f"greenloc_{safe_name('irk:1')}"
-    select_topic, select, *_ = sent.pop()
-    assert select_topic == f"ha/select/{object_id}/config"
-    doc = json.loads(select)
-    assert doc["command_topic"] == "home/greenloc/irk:1/teach"
-    assert doc["options"] == list(synth.LOCATIONS)
-    assert doc["state_topic"] == "home/greenloc/irk:1/location"
-    (tracker_topic, tracker, *_), (sensor_topic, sensor, *_) = sent.pop(), sent.pop()
-    assert sensor_topic == f"ha/sensor/{object_id}/config"
-    assert tracker_topic == f"ha/device_tracker/{object_id}/config"
-    doc = json.loads(sensor)
-    assert doc["state_topic"] == doc["json_attributes_topic"] == "home/greenloc/irk:1/location"
-    assert doc["availability_topic"] == "home/greenloc/status"
-    assert doc["expire_after"] == 30 and doc["default_entity_id"] == f"sensor.{object_id}"
-    assert doc["unique_id"] == object_id  # as before: the registry entry is kept
-    assert doc["device"]["model"] == "testhome"
-    doc = json.loads(tracker)
-    assert doc["state_topic"] == "home/greenloc/irk:1/presence"
-    assert (doc["payload_home"], doc["payload_not_home"]) == ("home", "not_home")
+    docs = {t.split("/")[-2]: (t, json.loads(p) if p else None) for t, p, *_ in sent}
+    key = ha_key("irk:1")
+    assert set(docs) == {key, *(f"{key}_{e}" for e in ("presence", "teach", "accepted",
+                                                         "dropped", "bootstrap"))}
+    assert docs[f"{key}_bootstrap"][1] is None  # no bootstrap: an earlier one's deleted
+    select_topic, select = docs[f"{key}_teach"]
+    assert select_topic == f"ha/select/greenloc_testhome/{key}_teach/config"
+    assert select["command_topic"] == "home/greenloc/irk:1/teach"
+    assert select["options"] == list(synth.LOCATIONS)
+    assert select["state_topic"] == "home/greenloc/irk:1/location"
+    sensor_topic, sensor = docs[key]
+    tracker_topic, tracker = docs[f"{key}_presence"]
+    assert sensor_topic == f"ha/sensor/greenloc_testhome/{key}/config"
+    assert tracker_topic == f"ha/device_tracker/greenloc_testhome/{key}_presence/config"
+    assert sensor["state_topic"] == sensor["json_attributes_topic"] == \
+        "home/greenloc/irk:1/location"
+    assert sensor["availability_topic"] == "home/greenloc/status"
+    assert sensor["expire_after"] == 30 and sensor["default_entity_id"] == "sensor.greenloc_irk_1"
+    assert (sensor["device_class"], sensor["options"]) == ("enum", list(synth.LOCATIONS))
+    assert sensor["unique_id"] == f"greenloc_testhome_{key}"
+    assert sensor["device"]["identifiers"] == [f"greenloc_testhome_{key}"]
+    assert sensor["device"]["model"] == "testhome"
+    assert sensor["origin"]["name"] == "greenloc" and sensor["origin"]["sw_version"]
+    assert tracker["state_topic"] == "home/greenloc/irk:1/presence"
+    assert (tracker["payload_home"], tracker["payload_not_home"]) == ("home", "not_home")
+    for entity in ("accepted", "dropped"):
+        _, doc = docs[f"{key}_{entity}"]
+        assert doc["entity_category"] == "diagnostic"
+        assert doc["state_topic"] == "home/greenloc/irk:1/stats"
+        assert doc["value_template"] == f"{{{{ value_json.{entity}_total }}}}"
     status = Status(cfg, sent)
     status.online()
     assert sent.pop() == ("home/greenloc/status", "online", True, 1)
     assert status.offline == ("home/greenloc/status", "offline")
+
+
+def test_position_is_the_posterior_weighted_coordinates_and_the_floor() -> None:
+    dep = replace(synth.deployment(), floors=("ground", "ground", "first", "first"))
+    sent = _Sent()
+    p = np.array([0.5, 0.25, 0.25, 0.0])
+    Estimates(live_config(dep), dep, sent).window(
+        "d", WindowEstimate(0, 1, 10.0, 0, 0.5, p), oracles_on=True)
+    doc = json.loads(sent.pop()[1])
+    # 0.5 (0, 0) + 0.25 (5, 0) + 0.25 (5, 4)
+    assert (doc["x"], doc["y"], doc["floor"]) == (2.5, 1.0, "ground")
+    assert doc["probabilities"]["kitchen"] == 0.5
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4).filter(lambda w: sum(w) > 1e-3))
+def test_position_lies_within_the_locations_box(weights: list[float]) -> None:
+    dep = synth.deployment()
+    sent = _Sent()
+    p = np.array(weights) / sum(weights)
+    Estimates(live_config(dep), dep, sent).window(
+        "d", WindowEstimate(0, 1, 10.0, int(p.argmax()), float(p.max()), p), oracles_on=True)
+    doc = json.loads(sent.pop()[1])
+    x, y = synth.COORDS[:, 0], synth.COORDS[:, 1]
+    assert x.min() - 1e-3 <= doc["x"] <= x.max() + 1e-3
+    assert y.min() - 1e-3 <= doc["y"] <= y.max() + 1e-3
+    assert "floor" not in doc  # the deployment names none
+    assert doc["x"] == pytest.approx(float(p @ x), abs=1e-3)
+
+
+def test_home_assistant_ids() -> None:
+    assert ha_id("irk:0A1b-2c3D") == "irk_0a1b_2c3d"
+    assert ha_id("__a..b__") == "a_b"
+    assert ha_id("::") and set(ha_id("::")) <= set("0123456789abcdef")
+    assert ha_key("kitchen_tag") == "kitchen_tag"  # already an id: as it is
+    assert ha_key("irk:0a") != ha_key("irk_0a") and ha_key("irk:0a").startswith("irk_0a_")
+
+
+def test_one_device_in_two_homes_is_two_home_assistant_devices() -> None:
+    sent = _Sent()
+    for name in ("flat", "cottage"):
+        dep = replace(synth.deployment(), name=name)
+        Discovery(live_config(dep), dep, sent).announce("irk:1")
+    docs = [json.loads(p) for _, p, *_ in sent if p]
+    assert len({d["unique_id"] for d in docs}) == len(docs)
+    assert len({t for t, *_ in sent}) == len(sent)
+    assert len({d["device"]["identifiers"][0] for d in docs}) == 2
+    # the entity ids stay readable (Home Assistant numbers a clash)
+    assert {d["default_entity_id"] for d in docs if d["name"] == "location"} == {
+        "sensor.greenloc_irk_1"}
+
+
+def test_bootstrap_progress_is_a_diagnostic_entity(tmp_path: Path) -> None:
+    dep = synth.deployment()
+    sent, lines = _Sent(), []
+    discovery = Discovery(live_config(dep), dep, sent)
+    discovery.bootstrap = True
+    discovery.announce("d")
+    boot = next(json.loads(p) for t, p, *_ in sent if t.endswith("_bootstrap/config"))
+    assert boot["entity_category"] == "diagnostic" and boot["unit_of_measurement"] == "%"
+    assert boot["value_template"] == "{{ value_json.bootstrap.percent }}"
+    sent.clear()
+    counters = Counters(live_config(dep), Stats(lines.append), StateDir(tmp_path / "s"),
+                        CheckpointWriter(), sent, lines.append)
+    progress = {"done": False, "seconds": 60.0, "max_seconds": 600.0, "min_windows": 10,
+                "windows": {"kitchen": 10, "living": 2}}
+    counters.bootstrap = lambda: progress
+    counters.report(["d"])
+    counters.writer.close()
+    assert json.loads(sent[-1][1])["bootstrap"]["percent"] == 60.0  # (1 + 0.2) / 2
+    assert with_percent(progress | {"seconds": 540.0})["percent"] == 90.0  # time's share
+    assert with_percent(progress | {"windows": {"kitchen": 50}})["percent"] == 99.9
+    assert with_percent(progress | {"done": True})["percent"] == 100.0
+
+
+def test_dropped_counts_are_logged_only_when_they_change(tmp_path: Path) -> None:
+    sent, lines = _Sent(), []
+    stats = Stats(lines.append, clock=lambda: 0.0)
+    counters = Counters(live_config(synth.deployment()), stats, StateDir(tmp_path / "s"),
+                        CheckpointWriter(), sent, lines.append)
+    counters.report(["d"])
+    assert not lines  # nothing dropped
+    stats.drop("missing_rssi", "no rssi field", "espresense/devices/d/n", "d")
+    lines.clear()
+    for _ in range(5):
+        stats.accept("rss", "d")
+        counters.report(["d"])
+    assert [ln for ln in lines if ln.startswith("messages")] == [
+        "messages accepted {'rss': 1}, dropped {'missing_rssi': 1}"]
+    stats.drop("missing_rssi", "no rssi field", "espresense/devices/d/n", "d")
+    counters.report(["d"])
+    counters.writer.close()
+    assert lines[-1] == "messages accepted {'rss': 5}, dropped {'missing_rssi': 2}"
 
 
 def test_records_and_counters(tmp_path: Path) -> None:
@@ -81,6 +193,7 @@ def test_records_and_counters(tmp_path: Path) -> None:
     topic, payload, retain, _ = sent.pop()
     assert topic == "greenloc/d/stats" and retain
     assert json.loads(payload) == {"accepted": {"rss": 1}, "dropped": {"missing_rssi": 1},
+                                   "accepted_total": 1, "dropped_total": 1,
                                    "service": {"accepted": {"rss": 1},
                                                "dropped": {"missing_rssi": 1},
                                                "ignored": {}, "lost": 0,
@@ -115,62 +228,134 @@ HA_DEVICE = {"configuration_url", "connections", "hw_version", "identifiers", "m
              "model", "model_id", "name", "serial_number", "suggested_area", "sw_version",
              "via_device"}
 SOURCE_TYPES = {"gps", "router", "bluetooth", "bluetooth_le"}
+HA_ORIGIN = {"name", "sw_version", "support_url"}  # name required
+# homeassistant.core.valid_entity_id: lower case letters, digits and single underscores,
+# none at either end, in the domain and the object id
+HA_ENTITY_ID = re.compile(r"^(?!.+__)(?!_)[\da-z_]+(?<!_)\.(?!_)[\da-z_]+(?<!_)$")
+HA_TOPIC_ID = re.compile(r"^[a-zA-Z0-9_-]+$")  # a discovery topic's node id and object id
 
 
 def test_discovery_follows_home_assistants_documented_schema() -> None:
     dep = synth.deployment()
     sent = _Sent()
     discovery = Discovery(live_config(dep), dep, sent)
-    for device in ("irk:0a1b2c3d", "apple:1005:9-26", "a b/c"):
+    discovery.bootstrap = True
+    devices = ("irk:0a1b2c3d", "apple:1005:9-26", "a b/c", "Tag-Kitchen", "irk_0a1b2c3d")
+    for device in devices:
         discovery.announce(device)
+    assert len(sent) == 6 * len(devices)
     ids = set()
     for topic, payload, retain, qos in sent:
-        prefix, component, object_id, leaf = topic.split("/")
+        prefix, component, node_id, object_id, leaf = topic.split("/")
         assert (prefix, leaf, retain, qos) == ("homeassistant", "config", True, 1)
-        assert object_id.replace("_", "").replace("-", "").isalnum()
+        assert HA_TOPIC_ID.match(node_id) and HA_TOPIC_ID.match(object_id)
         doc = json.loads(payload)
         assert "object_id" not in doc  # deprecated
         assert set(doc) <= HA_SCHEMA[component], set(doc) - HA_SCHEMA[component]
         assert HA_REQUIRED[component] <= set(doc)
-        assert doc["default_entity_id"] == f"{component}.{object_id}"
+        assert HA_ENTITY_ID.match(doc["default_entity_id"]), doc["default_entity_id"]
+        assert doc["default_entity_id"].split(".")[0] == component
         assert set(doc["device"]) <= HA_DEVICE and doc["device"]["identifiers"]
+        assert set(doc["origin"]) <= HA_ORIGIN and doc["origin"]["name"] == "greenloc"
         assert doc["unique_id"] not in ids
         ids.add(doc["unique_id"])
-        if component == "sensor":
+        assert doc.get("entity_category", "diagnostic") == "diagnostic"
+        if doc.get("device_class") == "enum":  # a state among the options, not a number
+            assert doc["options"] == list(synth.LOCATIONS)
+            assert not {"unit_of_measurement", "state_class"} & set(doc)
+        if component == "sensor" and "entity_category" not in doc:
             assert isinstance(doc["expire_after"], int) and doc["expire_after"] > 0
+            assert doc["device_class"] == "enum"
         elif component == "device_tracker":
             assert doc["source_type"] in SOURCE_TYPES
-        else:
+        elif component == "select":
             assert doc["options"] == list(synth.LOCATIONS) and doc["retain"] is False
     sent.clear()
     discovery.remove("irk:0a1b2c3d")
-    assert [(p, r) for _, p, r, _ in sent] == [("", True)] * 3
+    assert [(p, r) for _, p, r, _ in sent] == [("", True)] * 6
+
+
+def _presence(cfg: LiveConfig, sent: _Sent, lines: list[str]) -> Presence:
+    dep = synth.deployment()
+    return Presence(cfg, Discovery(cfg, dep, sent), Estimates(cfg, dep, sent), sent,
+                    lines.append, len(dep.ap_names))
+
+
+def _configs(sent: _Sent) -> list[str]:
+    return [t for t, *_ in sent if t.endswith("/config")]
 
 
 def test_a_silent_device_goes_away_then_is_removed() -> None:
-    dep = synth.deployment()
-    cfg = replace(live_config(dep), away_seconds=30.0, forget_seconds=100.0)
+    cfg = replace(live_config(synth.deployment()), away_seconds=30.0, forget_seconds=100.0)
     sent, lines = _Sent(), []
-    estimates = Estimates(cfg, dep, sent)
-    presence = Presence(cfg, Discovery(cfg, dep, sent), estimates, sent, lines.append)
-    presence.heard["d"] = 0.0
-    assert presence.update("d", 1.0)
-    assert [t.split("/")[1] for t, *_ in sent] == ["sensor", "device_tracker", "select", "d"]
+    presence = _presence(cfg, sent, lines)
+    presence.hear("d", 0, 0.0)
+    presence.hear("d", 1, 0.5)
+    assert presence.update("d", 1.0) and presence.shown("d")
+    assert len(_configs(sent)) == 6
     assert sent[-1][:3] == ("greenloc/d/presence", "home", True)
     sent.clear()
     assert presence.update("d", 29.0) and not sent  # nothing changes
-    assert not presence.update("d", 30.0)
+    assert not presence.update("d", 30.5) and not presence.shown("d")
     assert sent == [("greenloc/d/presence", "not_home", True, 1)]
     sent.clear()
-    assert not presence.update("d", 100.0)
-    assert {t for t, *_ in sent} == {
-        "homeassistant/sensor/greenloc_d/config", "homeassistant/device_tracker/greenloc_d/config",
-        "homeassistant/select/greenloc_d/config", "greenloc/d/location", "greenloc/d/play",
-        "greenloc/d/stats", "greenloc/d/presence"}
+    assert not presence.update("d", 100.5)
+    assert len(_configs(sent)) == 6
+    assert {t for t, *_ in sent} - set(_configs(sent)) == {
+        "greenloc/d/location", "greenloc/d/play", "greenloc/d/stats", "greenloc/d/presence"}
     assert all(p == "" and r for _, p, r, _ in sent)
-    assert presence.present(["d", "e"]) == ["e"]
+    assert presence.present(["d", "e"]) == []
     sent.clear()
-    presence.heard["d"] = 500.0
-    assert presence.update("d", 501.0)  # heard again: announced again
-    assert [t.split("/")[1] for t, *_ in sent] == ["sensor", "device_tracker", "select", "d"]
+    presence.hear("d", 2, 500.0)
+    assert presence.update("d", 501.0) and not sent  # one reading: not yet evidence
+    presence.hear("d", 3, 503.0)
+    assert presence.update("d", 504.0)  # two access points within 5 s: announced again
+    assert len(_configs(sent)) == 6 and presence.present(["d"]) == ["d"]
     assert any("removed from Home Assistant" in line for line in lines)
+
+
+def test_a_stray_reading_creates_no_entity() -> None:
+    cfg = live_config(synth.deployment())
+    assert (cfg.announce_nodes, cfg.announce_seconds) == (2, 5.0)
+    sent, lines = _Sent(), []
+    presence = _presence(cfg, sent, lines)
+    presence.hear("stray", 0, 0.0)
+    assert presence.update("stray", 1.0)  # home (its track asks), but not shown
+    presence.hear("stray", 0, 2.0)  # the same access point again: still one
+    presence.hear("stray", 1, 10.0)  # another one, but 10 s after the first
+    for t in (3.0, 11.0, 40.0, cfg.forget_seconds + 20.0):
+        presence.update("stray", t)
+    assert not sent and not presence.shown("stray")
+    assert presence.present(["stray"]) == []
+    # a device of the state folder is removed when gone even if this run never showed it
+    presence.known.add("old")
+    presence.update("old", 0.0)
+    presence.update("old", cfg.forget_seconds)
+    assert len(_configs(sent)) == 6 and "greenloc/old/presence" in {t for t, *_ in sent}
+
+
+def test_one_access_point_is_enough_where_the_home_has_one() -> None:
+    dep = synth.deployment()
+    cfg = live_config(dep)
+    sent: _Sent = _Sent()
+    presence = Presence(cfg, Discovery(cfg, dep, sent), Estimates(cfg, dep, sent), sent,
+                        lambda _: None, n_aps=1)
+    presence.hear("d", 0, 0.0)
+    assert presence.update("d", 1.0) and presence.shown("d")
+
+
+def test_a_clean_stop_leaves_every_device_not_home() -> None:
+    cfg = live_config(synth.deployment())
+    sent, lines = _Sent(), []
+    presence = _presence(cfg, sent, lines)
+    for d in ("a", "b"):
+        presence.hear(d, 0, 0.0)
+        presence.hear(d, 1, 0.1)
+        presence.update(d, 1.0)
+    presence.hear("stray", 0, 0.0)
+    presence.update("stray", 1.0)
+    presence.known.add("resumed")  # known from the state folder, not heard since
+    sent.clear()
+    presence.leave(["a", "b", "stray", "resumed"])
+    assert sent == [(f"greenloc/{d}/presence", "not_home", True, 1)
+                    for d in ("a", "b", "resumed")]

@@ -25,6 +25,7 @@ from greenloc.live.adapters import REASONS, Inbox
 from greenloc.live.adapters.teach import correction
 from greenloc.live.config import live_config
 from greenloc.live.messages import Correction, Reject
+from greenloc.live.publishers import ha_key
 from greenloc.live.topics import DeviceFilter
 from greenloc.observations import symmetric_weak_table
 from tests.live import synth
@@ -302,7 +303,7 @@ def test_corrections_through_mosquitto(make_broker: Any, observe: Any,
                 time.sleep(0.2)
 
         readings(1.5)
-        select = f"homeassistant/select/greenloc_{plays_dir()}/config"
+        select = f"homeassistant/select/greenloc_testhome/{ha_key(synth.DEVICE)}_teach/config"
         observer.wait(lambda: select in observer.messages, 10, "the select's discovery")
         config = json.loads(observer.messages[select][-1])
         assert config["command_topic"] == TEACH and config["options"] == list(synth.LOCATIONS)

@@ -306,11 +306,16 @@ class Switchboard:
         if on is None:
             self.stats.ignore("switch_other_state")
             return True
+        pending = self.pending.get(s.name)
         if self.confirmed[s.name] != on:
             line = self.timeline[s.name]
             line.append((max(clock_s, line[-1][0]) if line else clock_s, on))
+            if self.confirmed[s.name] is not None and (pending is None or pending.on != on):
+                self.log(f"{s.name} turned {'on' if on else 'off'} on {topic}, not by the "
+                         f"service (a user, or the device itself): booked "
+                         f"{'on' if on else 'off'} from now; the service switches it at its "
+                         "next change")
         self.confirmed[s.name] = on
-        pending = self.pending.get(s.name)
         if pending is not None and pending.on == on:
             del self.pending[s.name]
             self.stats.switches["confirmed"] += 1

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any, Literal
 
 MAX_PAYLOAD_BYTES = 64 * 1024
@@ -37,7 +38,8 @@ REASONS: dict[str, str] = {
     "malformed_json": "payload is not a JSON object",
     "unknown_location": "a weak sensor names a location its oracle does not cover",
     "no_location": "a weak sensor covering several locations sent no location",
-    "missing_timestamp": "payload clock: message without a timestamp field",
+    "missing_timestamp": "payload clock: message without a timestamp field (real sensors "
+                         "send none: serve them with --clock wall)",
     "bad_timestamp": "timestamp is not a finite number of seconds",
     "time_backwards": "timestamp before the previous one of the same source",
     "time_jump": "timestamp too far ahead of the service's clock",
@@ -145,12 +147,32 @@ def seconds(value: object, what: str, reason: str) -> float:
     return float(value)
 
 
+EPOCH_FROM_S = 1e8
+"""A time at or after this (1973) reads as a date; an earlier one as seconds (a clock
+that starts at 0, a test's or a recording's)."""
+
+
+def clock_text(t_s: float) -> str:
+    """A time of the messages' clock as people read it: the local date and time
+    (milliseconds when it has a fraction), or ``<t> s`` before :data:`EPOCH_FROM_S`."""
+    if not math.isfinite(t_s) or t_s < EPOCH_FROM_S:
+        return f"{t_s:g} s"
+    spec = "seconds" if float(t_s).is_integer() else "milliseconds"
+    return datetime.fromtimestamp(t_s).isoformat(sep=" ", timespec=spec)
+
+
+def span_text(start_s: float, end_s: float) -> str:
+    """A span of the messages' clock: ``<start> to <end>`` (:func:`clock_text`)."""
+    return f"{clock_text(start_s)} to {clock_text(end_s)}"
+
+
 def message_time(doc: dict[str, Any] | None, clock: Clock, now_s: float) -> float:
     """The message's time: ``now_s`` (wall clock) or the payload's ``timestamp``."""
     if clock == "wall":
         return now_s
     if doc is None or "timestamp" not in doc:
-        raise Reject("missing_timestamp", "no timestamp field (the payload clock needs one)")
+        raise Reject("missing_timestamp", "no timestamp field: --clock payload needs one (a "
+                     "replay's); real sensors send none: run serve with --clock wall")
     return seconds(doc["timestamp"], "timestamp", "bad_timestamp")
 
 

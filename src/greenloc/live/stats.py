@@ -70,14 +70,18 @@ class Stats:
         self.ignored[reason] += 1
 
     def summary(self, device: str | None = None) -> dict[str, Any]:
-        """The counters as JSON-ready data (a device's own, with the service's)."""
+        """The counters as JSON-ready data (a device's own, with its totals
+        ``accepted_total`` and ``dropped_total``, and the service's)."""
         doc: dict[str, Any] = {"accepted": dict(self.accepted), "dropped": dict(self.dropped),
                                "ignored": dict(self.ignored), "lost": self.lost,
                                "switches": {k: self.switches[k] for k in SWITCH_COUNTS}}
         if device is None:
             return doc
-        own: dict[str, Any] = {"accepted": dict(self.device_accepted.get(device, {})),
-                               "dropped": dict(self.device_dropped.get(device, {}))}
+        accepted = self.device_accepted.get(device, Counter())
+        dropped = self.device_dropped.get(device, Counter())
+        own: dict[str, Any] = {"accepted": dict(accepted), "dropped": dict(dropped),
+                               "accepted_total": accepted.total(),
+                               "dropped_total": dropped.total()}
         if self.taught.get(device):
             own["taught_windows"] = self.taught[device]
         return {**own, "service": doc}

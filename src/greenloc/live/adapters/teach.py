@@ -31,7 +31,16 @@ from typing import Any
 
 from greenloc.datasets.deployment import Deployment
 from greenloc.live.config import LiveConfig
-from greenloc.live.messages import Clock, Correction, Reject, json_object, message_time, seconds
+from greenloc.live.messages import (
+    Clock,
+    Correction,
+    Reject,
+    clock_text,
+    json_object,
+    message_time,
+    seconds,
+    span_text,
+)
 from greenloc.live.topics import DeviceFilter, Template
 
 KIND = "teach"
@@ -124,10 +133,10 @@ class Teach:
         start = (end - self.span_s if doc.get("start") is None
                  else seconds(doc["start"], "start", "teach_bad_payload"))
         if end > t or start > t:
-            raise Reject("teach_future", f"span {start:g}-{end:g} ends after the message's "
-                         f"time {t:g}")
+            raise Reject("teach_future", f"span {span_text(start, end)} ends after the "
+                         f"message's time {clock_text(t)}")
         if start >= end:
-            raise Reject("teach_reversed", f"span {start:g}-{end:g} does not start before it "
+            raise Reject("teach_reversed", f"span {span_text(start, end)} does not start before it "
                          "ends")
         return Correction(t, device, self.locations.index(where), start, end)
 
