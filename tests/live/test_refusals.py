@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import fields, replace
 from pathlib import Path
@@ -15,7 +16,10 @@ from hypothesis import strategies as st
 from greenloc.cli import main
 from greenloc.datasets.deployment import write_deployment
 from greenloc.errors import GreenlocError
+from greenloc.live.adapters import IGNORED, REASONS, Inbox
 from greenloc.live.config import NUMBER_RANGES, LiveConfig, live_config
+from greenloc.live.messages import Reject
+from greenloc.live.topics import DeviceFilter
 from tests.live import synth
 from tests.live.conftest import free_port
 
@@ -84,3 +88,109 @@ def test_serve_refuses_confirm_tries_1e15_before_connecting(home: dict[str, Path
     assert result.output.strip() == (f"greenloc: error: {path}: [live]: confirm_tries must be "
                                      "a number in [1, 100], got 1000000000000000.0")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]
+
+
+# ----------------------------------------------------------------------------- payloads
+
+HUGE = b"1" + b"0" * 400
+"""An integer JSON reads exactly and no float holds."""
+NESTED = b'{"a": ' + b"[" * 30_000 + b"]" * 30_000 + b"}"
+"""Nested deeper than Python's JSON reader goes (under the 64 KiB payload limit)."""
+TEACH = f"greenloc/{synth.DEVICE}/teach"
+RSS = f"espresense/devices/{synth.DEVICE}/kitchen-node"
+
+
+def _inbox(clock: str) -> Inbox:
+    dep = synth.deployment(door=True)
+    return Inbox(live_config(dep), dep, clock, DeviceFilter((synth.DEVICE,)))  # type: ignore[arg-type]
+
+
+def _reason(clock: str, topic: str, payload: bytes, now_s: float) -> str:
+    with pytest.raises(Reject) as info:
+        _inbox(clock).parse(topic, payload, now_s)
+    assert info.value.reason in REASONS
+    return info.value.reason
+
+
+@pytest.mark.parametrize(("clock", "topic", "payload", "reason"), [
+    # numbers no float holds, NaN and infinities (JSON's extensions Python reads)
+    ("wall", RSS, b'{"rssi": -' + HUGE + b"}", "non_numeric_rssi"),
+    ("wall", RSS, b'{"rssi": NaN}', "non_numeric_rssi"),
+    ("wall", RSS, b'{"rssi": -Infinity}', "non_numeric_rssi"),
+    ("payload", RSS, b'{"rssi": -60, "timestamp": ' + HUGE + b"}", "bad_timestamp"),
+    ("payload", "greenloc/clock", b'{"timestamp": ' + HUGE + b"}", "bad_timestamp"),
+    ("payload", "home/pir/upstairs", b'{"state": "ON", "location": "hall", "timestamp": '
+     + HUGE + b"}", "bad_timestamp"),
+    ("payload", "zigbee2mqtt/front_door", b'{"contact": true, "timestamp": NaN}',
+     "bad_timestamp"),
+    ("wall", TEACH, b'{"location": "kitchen", "end": ' + HUGE + b"}", "teach_bad_payload"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": -' + HUGE + b"}", "teach_bad_payload"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": NaN}', "teach_bad_payload"),
+    ("wall", "frigate/events", b'{"type": "new", "after": {"id": "e", "camera": "kitchen_cam",'
+     b' "label": "person", "start_time": ' + HUGE + b"}}", "bad_event"),
+    # JSON nested beyond the reader's depth, on every JSON topic
+    ("wall", RSS, NESTED, "malformed_json"),
+    ("wall", TEACH, NESTED, "malformed_json"),
+    ("wall", "frigate/events", NESTED, "malformed_json"),
+    ("wall", "home/pir/upstairs", NESTED, "malformed_json"),
+    ("wall", "zigbee2mqtt/front_door", NESTED, "malformed_json"),
+    ("payload", "greenloc/clock", NESTED, "malformed_json"),
+    # not UTF-8
+    ("wall", RSS, b'{"rssi": -60, "x": "\xff\xfe"}', "malformed_json"),
+    ("wall", TEACH, b"kitch\xffen", "teach_bad_payload"),
+    ("wall", TEACH, b'{"location": "kitch\xffen"}', "malformed_json"),
+    # the teach topic: bad JSON, unknown rooms, spans in the future, reversed, too long
+    ("wall", TEACH, b'{"location": "kitchen"', "malformed_json"),
+    ("wall", TEACH, b'"kitchen', "teach_bad_payload"),
+    ("wall", TEACH, b'{"location": ["kitchen"]}', "teach_bad_payload"),
+    ("wall", TEACH, b"Kitchen", "teach_unknown_location"),
+    ("wall", TEACH, b'{"location": "attic"}', "teach_unknown_location"),
+    ("wall", TEACH, b'{"location": "kitchen", "end": 200000}', "teach_future"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": 900, "end": 800}', "teach_reversed"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": -1e300, "end": 900}', "teach_too_long"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": 0, "end": 99000}', "teach_too_long"),
+    ("wall", TEACH, b'{"location": "kitchen", "start": true}', "teach_bad_payload"),
+    ("payload", TEACH, b"kitchen", "missing_timestamp"),
+])
+def test_hostile_payloads_are_dropped_by_reason(clock: str, topic: str, payload: bytes,
+                                                reason: str) -> None:
+    assert _reason(clock, topic, payload, 100_000.0) == reason
+
+
+def test_a_day_long_correction_is_taken() -> None:
+    doc = b'{"location": "hall", "start": 0, "end": 86400}'
+    kind, message = _inbox("wall").parse(TEACH, doc, 90_000.0)  # type: ignore[misc]
+    assert kind == "teach" and (message.start_s, message.end_s) == (0.0, 86_400.0)
+
+
+def test_a_switch_state_nested_too_deep_is_ignored() -> None:
+    from greenloc.datasets.deployment import Actuator
+    from greenloc.live.actuators import Switchboard
+    from greenloc.live.stats import Stats
+
+    zigbee = Actuator("switch", "zigbee2mqtt/plug/set", '{"state": "ON"}', '{"state": "OFF"}',
+                      "zigbee2mqtt/plug", "ON", "OFF", "state")
+    dep = synth.deployment(actuators={"camera:living": zigbee})
+    lines: list[str] = []
+    board = Switchboard(live_config(dep), dep, lambda *a, **k: None, lines.append,
+                        Stats(lines.append))
+    assert board.state("zigbee2mqtt/plug", NESTED, 1.0)
+    assert board.stats.ignored["switch_other_state"] == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(payload=st.one_of(st.binary(max_size=300), st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(
+        st.sampled_from(["rssi", "timestamp", "location", "start", "end", "state",
+                         "contact", "type", "after", "camera", "label", "start_time",
+                         "end_time", "id", "occupancy"]), inner, max_size=6),
+    max_leaves=20).map(lambda doc: json.dumps(doc).encode())),
+       topic=st.sampled_from([RSS, TEACH, "frigate/events", "home/pir/upstairs",
+                              "zigbee2mqtt/front_door", "greenloc/clock"]),
+       clock=st.sampled_from(["wall", "payload"]))
+def test_any_payload_is_a_message_or_a_reason(payload: bytes, topic: str, clock: str) -> None:
+    try:
+        _inbox(clock).parse(topic, payload, 100_000.0)
+    except Reject as exc:
+        assert exc.reason in REASONS or exc.reason in IGNORED

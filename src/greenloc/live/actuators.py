@@ -86,7 +86,7 @@ class Switch:
             return text
         try:
             doc = json.loads(text)
-        except ValueError:
+        except (ValueError, RecursionError):  # not JSON, or nested too deep to read
             return None
         value = doc.get(self.state_key) if isinstance(doc, dict) else None
         return value if isinstance(value, str) else None

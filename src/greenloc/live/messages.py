@@ -139,12 +139,24 @@ class Correction:
 Message = RssReading | HardDetection | WeakState | ClockTick | Correction
 
 
+def finite_number(value: object) -> float | None:
+    """A JSON value as a finite float; None for anything else (a bool, a string, NaN, an
+    infinity, an integer too large for a float)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
 def seconds(value: object, what: str, reason: str) -> float:
     """``value`` as a finite number of seconds, or :class:`Reject` with ``reason``."""
-    if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not math.isfinite(value):
-        raise Reject(reason, f"{what} is {value!r}, not a finite number of seconds")
-    return float(value)
+    number = finite_number(value)
+    if number is None:
+        raise Reject(reason, f"{what} is {repr(value)[:40]}, not a finite number of seconds")
+    return number
 
 
 EPOCH_FROM_S = 1e8
@@ -180,8 +192,8 @@ def json_object(payload: bytes) -> dict[str, Any]:
     """The payload as a JSON object, or :class:`Reject` (``malformed_json``)."""
     try:
         doc = json.loads(payload)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise Reject("malformed_json", f"not JSON ({exc})") from None
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
+        raise Reject("malformed_json", f"not JSON ({str(exc)[:80]})") from None
     if not isinstance(doc, dict):
         raise Reject("malformed_json", f"JSON {type(doc).__name__}, not an object")
     return doc

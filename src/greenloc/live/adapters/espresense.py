@@ -8,13 +8,19 @@ access points by ``[live] node_ap``.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 from greenloc.datasets.deployment import Deployment
 from greenloc.datasets.folder import RSS_MAX_DBM, RSS_MIN_DBM
 from greenloc.live.config import LiveConfig, node_names
-from greenloc.live.messages import Clock, Reject, RssReading, json_object, message_time
+from greenloc.live.messages import (
+    Clock,
+    Reject,
+    RssReading,
+    finite_number,
+    json_object,
+    message_time,
+)
 from greenloc.live.topics import DeviceFilter, Template
 
 KIND = "rss"
@@ -77,16 +83,15 @@ class EspresenseRss:
             t = message_time(doc, self.clock, now_s)
             if "rssi" not in doc:
                 raise Reject("missing_rssi", "no rssi field")
-            value = doc["rssi"]
-            if isinstance(value, bool) or not isinstance(value, int | float) \
-                    or not math.isfinite(value):
-                raise Reject("non_numeric_rssi", f"rssi is {value!r}")
+            value = finite_number(doc["rssi"])
+            if value is None:
+                raise Reject("non_numeric_rssi", f"rssi is {repr(doc['rssi'])[:40]}")
             if not RSS_MIN_DBM <= value <= RSS_MAX_DBM:
                 raise Reject("rss_out_of_range", f"rssi {value!r} dBm")
         except Reject as exc:
             exc.device = device
             raise
-        return RssReading(t, device, ap, float(value), node)
+        return RssReading(t, device, ap, value, node)
 
 
 def reading(device: str, rss_dbm: float, t: float) -> dict[str, Any]:

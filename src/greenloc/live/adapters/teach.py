@@ -16,11 +16,12 @@ correction there needs it: a location name alone is refused, ``missing_timestamp
 Refused, counted by reason and never learned: an unknown location
 (``teach_unknown_location``), a span that ends (or starts) after the message's
 time (``teach_future``), a span whose start is not before its end
-(``teach_reversed``), more than ``[live] teach_per_minute`` corrections of one
-device in 60 s (``teach_flood``), a payload that is neither a name nor such an
-object (``teach_bad_payload``). The tracking core refuses, in turn, a correction
-of a device it does not track (``teach_unknown_device``) and one whose span ends
-before the device's first play that is not yet learned (``teach_applied``).
+(``teach_reversed``), a span longer than a day (``teach_too_long``), more than
+``[live] teach_per_minute`` corrections of one device in 60 s (``teach_flood``), a
+payload that is neither a name nor such an object (``teach_bad_payload``). The
+tracking core refuses, in turn, a correction of a device it does not track
+(``teach_unknown_device``) and one whose span ends before the device's first play
+that is not yet learned (``teach_applied``).
 """
 
 from __future__ import annotations
@@ -52,12 +53,16 @@ REASONS: dict[str, str] = {
     "teach_unknown_location": "a correction names a location the deployment does not have",
     "teach_future": "a correction's span ends or starts after the message's time",
     "teach_reversed": "a correction's span does not start before it ends",
+    "teach_too_long": "a correction's span is longer than a day",
     "teach_flood": "more corrections of one device than teach_per_minute in 60 s",
     "teach_unknown_device": "a correction of a device the service does not track (yet)",
     "teach_applied": "a correction's span ends before the device's plays still to learn",
 }
 """Why a correction is refused."""
 
+MAX_SPAN_S = 86_400.0
+"""The longest span a correction may give (a longer one is a slip: milliseconds, or a
+start of 0)."""
 FLOOD_WINDOW_S = 60.0
 """The stretch of the messages' clock ``[live] teach_per_minute`` counts over."""
 
@@ -138,6 +143,9 @@ class Teach:
         if start >= end:
             raise Reject("teach_reversed", f"span {span_text(start, end)} does not start before it "
                          "ends")
+        if end - start > MAX_SPAN_S:
+            raise Reject("teach_too_long", f"span of {end - start:g} s, more than "
+                         f"{MAX_SPAN_S:g} s")
         return Correction(t, device, self.locations.index(where), start, end)
 
     def _flood(self, correction: Correction) -> None:
