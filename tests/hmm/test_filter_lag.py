@@ -214,3 +214,29 @@ def test_bad_known_state_is_refused(known: object) -> None:
     for target in (FixedLagSmoother(model, 1), ForwardFilter(model)):
         with pytest.raises(GreenlocError, match=r"known_state must be a state index in 0\.\.2"):
             target.step(np.zeros(2), known_state=known)  # type: ignore[arg-type]
+
+
+def test_far_readings_match_the_batch_posterior_scaled_and_in_logs() -> None:
+    dense = GaussianHMM.from_params([0.5, 0.5], [[0.9, 0.1], [0.2, 0.8]],
+                                    [[-50.0, -80.0], [-80.0, -50.0]], [[1.0, 1.0], [1.0, 1.0]])
+    X = np.array([[-50.0, -80.0], [400.0, -400.0], [-80.0, -50.0], [-50.0, -80.0]])
+    for lag in range(4):
+        smoother = FixedLagSmoother(dense, lag)
+        for t, x in enumerate(X):
+            for i, row in smoother.step(x):
+                np.testing.assert_allclose(row, dense.predict_proba(X[: t + 1])[i], atol=ATOL)
+    # identity transitions: the first step leaves the third state e^-696 and the second
+    # rules out the other two, so the scaled pass finds too little mass; in logs it
+    # finds the third state
+    stay = GaussianHMM.from_params(np.full(3, 1 / 3), np.eye(3), [[-60.0], [-61.0], [-20.0]],
+                                   np.ones((3, 1)))
+    X = np.array([[-57.4], [-20.0], [-20.0]])
+    smoother = FixedLagSmoother(stay, 1)
+    assert smoother.step(X[0]) == []
+    [(i, row)] = smoother.step(X[1])
+    assert smoother._scaled_pass() is None
+    np.testing.assert_allclose(row, stay.predict_proba(X[:2])[0], rtol=0, atol=ATOL)
+    assert row[2] == pytest.approx(1.0)  # the filtered estimate was the first state
+    rows = dict(smoother.step(X[2]) + smoother.flush())
+    for i in (1, 2):
+        np.testing.assert_allclose(rows[i], stay.predict_proba(X)[i], rtol=0, atol=ATOL)

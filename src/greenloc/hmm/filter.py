@@ -78,9 +78,9 @@ class ForwardFilter:
         self.alpha: FloatArray | None = None
         self._alive = np.zeros(self.n_aps, dtype=bool)
         self._stretch: list[tuple[FloatArray, int | None]] | None = None
-        # (alpha, log-likelihood) of the last steps folded, oldest first, as many as
-        # its maxlen (0: none; FixedLagSmoother keeps its lag's)
-        self._recent: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=0)
+        # (alpha, log-likelihood, likelihood over its maximum) of the last steps folded,
+        # oldest first, as many as its maxlen (0: none; FixedLagSmoother keeps its lag's)
+        self._recent: deque[tuple[FloatArray, FloatArray, FloatArray]] = deque(maxlen=0)
         self.reset()
 
     @property
@@ -155,7 +155,8 @@ class ForwardFilter:
         else:
             alpha = _posterior(prior, logb)
         self.alpha = alpha
-        self._recent.append((alpha, logb))
+        if self._recent.maxlen:
+            self._recent.append((alpha, logb, np.exp(logb - logb.max())))
         best = int(alpha.argmax())
         return best, float(alpha[best])
 
@@ -194,7 +195,10 @@ class FixedLagSmoother:
     ``O(L N^2)``; the smoother keeps ``L + 1`` steps (and, with hearing, the stretch
     until every modelled AP has heard in it, for the filter's refold). A step the
     backward pass finds impossible (a known state that the model's transitions rule
-    out) keeps its filtered estimate.
+    out) keeps its filtered estimate. As in the filter, a filtered probability below
+    double precision (about 1e-308) stays zero: with every transition probability at
+    least ``DENSE_MIN`` (1e-30, so every fitted model) the batch posterior computes
+    the same way; with sparser transitions it works in logs and can keep such a state.
     """
 
     def __init__(self, model: GaussianHMM, lag_windows: int) -> None:
@@ -257,17 +261,44 @@ class FixedLagSmoother:
         return out
 
     def _smoothed(self) -> list[FloatArray]:
-        """The kept steps' posteriors given every step folded so far, oldest first."""
+        """The kept steps' posteriors given every step folded so far, oldest first (the
+        backward pass scaled, redone in logs where it underflows)."""
         recent = self._filter._recent
-        last = len(recent) - 1
-        alpha, logb = recent[last]
-        rows = [alpha.copy()]  # the newest: filtered
-        log_beta = _backward(self._log_trans, logb)
-        for i in range(last - 1, -1, -1):
-            alpha, logb = recent[i]
-            rows.append(_combine(alpha, log_beta))
-            if i:
-                log_beta = _backward(self._log_trans, logb + log_beta)
+        newest = recent[-1][0].copy()  # filtered
+        if len(recent) == 1:
+            return [newest]
+        rows = self._scaled_pass() or self._log_pass()
+        return [*rows, newest]
+
+    def _scaled_pass(self) -> list[FloatArray] | None:
+        """The kept steps' posteriors but the newest, or None on underflow."""
+        recent = self._filter._recent
+        trans = self._filter._trans
+        beta = np.ones(self.n_states)
+        rows: list[FloatArray] = []
+        for i in range(len(recent) - 2, -1, -1):
+            beta = trans @ (recent[i + 1][2] * beta)
+            top = beta.max()
+            if not top > _UNDERFLOW:
+                return None
+            beta /= top
+            v = recent[i][0] * beta
+            c = v.sum()
+            if not c > _UNDERFLOW:
+                return None
+            rows.append(v / c)
+        rows.reverse()
+        return rows
+
+    def _log_pass(self) -> list[FloatArray]:
+        """:meth:`_scaled_pass` in logs (a step found impossible keeps its filtered
+        estimate)."""
+        recent = self._filter._recent
+        log_beta = np.zeros(self.n_states)
+        rows: list[FloatArray] = []
+        for i in range(len(recent) - 2, -1, -1):
+            log_beta = _backward(self._log_trans, recent[i + 1][1] + log_beta)
+            rows.append(_combine(recent[i][0], log_beta))
         rows.reverse()
         return rows
 
