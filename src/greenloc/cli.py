@@ -699,11 +699,17 @@ def _broker_options(fn: Any) -> Any:
 @click.option("--bootstrap-seconds", type=float, default=None, metavar="S",
               help="Without --model: the bootstrap ends after this long whatever the "
                    "evidence (default 86400, a day).")
+@click.option("--forget", "forget_devices", multiple=True, metavar="DEVICE|PATTERN",
+              help="Instead of serving: remove the broker's retained topics (discovery, "
+                   "location, play, stats, presence) of the devices matched (repeatable, "
+                   "fnmatch patterns) that the stopped --state folder does not serve, then "
+                   "exit; the user must be able to read those topics.")
 @_broker_options
 def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock: str,
           devices: tuple[str, ...], bootstrap_windows: int | None,
-          bootstrap_seconds: float | None, broker: str, username: str | None,
-          password_file: Path | None, insecure: bool, ca_file: Path | None) -> None:
+          bootstrap_seconds: float | None, forget_devices: tuple[str, ...], broker: str,
+          username: str | None, password_file: Path | None, insecure: bool,
+          ca_file: Path | None) -> None:
     """Localise live on an MQTT broker (ESPresense RSS, Frigate events, PIR states).
 
     Publishes <base>/<device>/location every window (with Home Assistant
@@ -717,6 +723,17 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     from greenloc.live import ServeOptions
     from greenloc.live import serve as run_service
     from greenloc.localiser.bootstrap import BootstrapRule
+
+    if forget_devices:
+        from greenloc.live.forget import forget
+        from greenloc.live.mqtt import read_credentials
+
+        result = forget(deployment_file, state_dir, forget_devices, broker,
+                        read_credentials(username, password_file, insecure), ca_file,
+                        click.echo)
+        click.echo(f"serve --forget: {len(result['removed'])} device(s) removed, "
+                   f"{len(result['kept'])} kept (served by {state_dir})")
+        return
 
     if model_dir is not None and (bootstrap_windows, bootstrap_seconds) != (None, None):
         raise GreenlocError("--bootstrap-windows and --bootstrap-seconds are for a service "
