@@ -388,3 +388,30 @@ def test_replay_refuses_unbounded_waits_before_connecting(option: str, value: st
     line = _one_line(_replay(home, _nowhere(), tmp_path, option, value), option, "must be in")
     assert f"got {float(value)}" in line and "broker" not in line
     assert time.monotonic() - began < 10
+
+
+def test_serve_refuses_a_model_fitted_at_another_window_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from greenloc.datasets import read_deployment, write_deployment
+    from greenloc.datasets.deployment import Timing
+    from greenloc.localiser import ModelFolder, load_model_folder, save_model_folder
+    from greenloc.localiser.folder import timing_info
+
+    dep = read_deployment(home["deployment"])
+    folder = load_model_folder(home["model"], locations=dep.locations, ap_names=dep.ap_names)
+    info = {**folder.info, "model": {**folder.info["model"], **timing_info(
+        dep.timing.window_seconds, dep.timing.play_seconds)}}
+    model = save_model_folder(tmp_path / "model", ModelFolder(folder.localiser,
+                                                              folder.weak_table, info))
+    half = write_deployment(replace(dep, timing=Timing(window_seconds=0.5,
+                                                        play_seconds=dep.timing.play_seconds)),
+                            tmp_path / "ex" / "deployment.toml")
+    before = _snapshot(tmp_path)
+    result = CliRunner().invoke(main, [
+        "serve", "--deployment", str(half), "--model", str(model), "--broker", _nowhere(),
+        "--state", str(tmp_path / "state"), "--device", synth.DEVICE, "--insecure"])
+    line = _one_line(result, "window_seconds", "the model was fitted at")
+    assert str(model / "model.toml") in line
+    assert _snapshot(tmp_path) == before and not (tmp_path / "state").exists()

@@ -155,7 +155,9 @@ def read_setup(deployment_file: str | Path, model_dir: str | Path | None,
     model = start_from(load_model_folder(model_dir, locations=deployment.locations,
                                          ap_names=deployment.ap_names,
                                          coords_m=deployment.coords_m,
-                                         oracles=deployment.oracle_info),
+                                         oracles=deployment.oracle_info,
+                                         timing=(deployment.timing.window_seconds,
+                                                 deployment.timing.play_seconds)),
                        settings, deployment.controller, f"{deployment_file}: [controller]",
                        model_dir)
     weak_table = model.weak_table if pir_table is None else pir_table
