@@ -139,7 +139,8 @@ class BootstrapTrack(DeviceTrack):
         """No play localised yet."""
         return 0
 
-    def close_window(self, window: int, time_s: float) -> WindowEstimate:
+    def close_window(self, window: int, start_s: float, end_s: float,
+                     lag_windows: int = 0) -> list[WindowEstimate]:
         """The window's estimate without a model: the location a hard oracle or a
         correction gives in it, else the prior's (:class:`PriorFilter`, which carries
         on from play to play)."""
@@ -152,7 +153,7 @@ class BootstrapTrack(DeviceTrack):
             hard = taught if taught != NO_LABEL else int(data.oracle_states[window])
             weak = int(data.weak_states[window])
         loc, prob, probs, source = self.prior.step(self.sums.window_mean(window), weak, hard)
-        return WindowEstimate(self.open_play, window, time_s, loc, prob, probs, source)
+        return [WindowEstimate(self.open_play, window, start_s, loc, prob, probs, source)]
 
     def close_play(self, data: PlayData, booking: dict[str, Any],
                    locations: tuple[str, ...]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -385,7 +386,8 @@ class Bootstrap:
             if old.closing is None and grid is not None:
                 first = old.open_play * pw
                 for k in range(window - first):
-                    track.close_window(k, grid.window_start(first + k))
+                    track.close_window(k, grid.window_start(first + k),
+                                       grid.window_start(first + k + 1), tracking.lag_windows)
 
     # ------------------------------------------------------------ checkpoint
     def snapshot(self) -> dict[str, Any]:

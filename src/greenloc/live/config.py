@@ -123,6 +123,14 @@ class LiveConfig:
         Hard oracle -> ``"on"`` (the default), ``"off"`` or ``"leave"``: what its
         camera's detector is set to when the service stops (a camera with several
         oracles takes ``on`` if any says so).
+    lag_windows : int
+        The location published for each window is its fixed-lag smoothed estimate,
+        this many windows late (0: the filtered estimate, at once); docs/live.md,
+        "Fixed lag", measures the accuracy each lag buys.
+    safe_when_away : bool
+        While no device is present (every one away, or none seen yet) the switches
+        take their ``safe_state`` (on by default: a security camera watches the empty
+        home); false: they follow the devices' controllers whatever their presence.
     away_seconds : float
         A device not heard for this long is away: its estimates stop, Home Assistant's
         sensor expires and its tracker says ``not_home``.
@@ -171,6 +179,8 @@ class LiveConfig:
     silence_warning_seconds: float = 900.0
     exclude: tuple[str, ...] = ()
     safe_state: dict[str, str] = field(default_factory=dict)
+    safe_when_away: bool = True
+    lag_windows: int = 0
     away_seconds: float = 30.0
     forget_seconds: float = 3600.0
     announce_nodes: int = 2
@@ -237,7 +247,7 @@ def _name_map(key: str, value: object, known: tuple[str, ...], what: str,
 _DAY_S = 86_400.0
 NUMBER_RANGES: dict[str, tuple[float, float]] = {
     "max_devices": (1, 10_000), "confirm_tries": (1, 100), "teach_per_minute": (1, 600),
-    "announce_nodes": (1, 1_000),
+    "announce_nodes": (1, 1_000), "lag_windows": (0, 600),
     "confirm_seconds": (0.1, 3_600.0), "stats_seconds": (0.1, _DAY_S),
     "door_hold_seconds": (0.001, 3_600.0), "teach_seconds": (0.001, _DAY_S),
     "announce_seconds": (0.001, 3_600.0), "max_clock_jump_seconds": (0.001, 30 * _DAY_S),
@@ -312,7 +322,8 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
         if not isinstance(devices, list) or not all(isinstance(d, str) for d in devices):
             raise GreenlocError(f"{where}: devices must be a list of device ids or patterns")
         values["devices"] = tuple(check_device_pattern(d) for d in devices)
-    for key in ("max_devices", "confirm_tries", "teach_per_minute", "announce_nodes"):
+    for key in ("max_devices", "confirm_tries", "teach_per_minute", "announce_nodes",
+                "lag_windows"):
         if key in table:
             values[key] = int(_number(key, table[key], where, integer=True))
     if "pir_hit_prob" in table:
@@ -333,6 +344,11 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
                                 f"of the deployment ({', '.join(hard) or 'none'}), got "
                                 f"{names!r}")
         values["exclude"] = tuple(str(n) for n in names)
+    if "safe_when_away" in table:
+        if not isinstance(table["safe_when_away"], bool):
+            raise GreenlocError(f"{where}: safe_when_away must be true or false, got "
+                                f"{table['safe_when_away']!r}")
+        values["safe_when_away"] = table["safe_when_away"]
     if "safe_state" in table:
         states = table["safe_state"]
         if not isinstance(states, Mapping) or any(

@@ -30,7 +30,7 @@ from greenloc.agents import TabularAgent
 from greenloc.controller import MODE_NAMES, S1, Controller, ControllerSettings, sensing_step
 from greenloc.datasets.windows import Windows, interval_counts
 from greenloc.errors import GreenlocError
-from greenloc.hmm import ForwardFilter
+from greenloc.hmm import FixedLagSmoother
 from greenloc.live.windowing import PlayData, RssSums
 from greenloc.localiser import AdaptiveLocaliser, LocaliserState
 from greenloc.observations import NO_LABEL
@@ -94,7 +94,12 @@ class DeviceTrack:
         self.open_play = self.next_play
         self.sums = RssSums(play_windows, n_aps)
         self.closing: RssSums | None = None
-        self.filter = ForwardFilter(localiser.model)
+        self.smoother = FixedLagSmoother(localiser.model, 0)
+        self._starts: list[float] = []
+        """Start of each window of the open play closed so far."""
+        self._used: list[int] | None = []
+        """The location each of them was folded in as known at (``NO_LABEL``: none);
+        None: fold them in again (the smoother was rebuilt mid-play)."""
         self.live: list[WindowEstimate] = []
         self.corrections: list[tuple[float, float, int]] = []
         """The user's corrections not yet learned: (start, end, location), oldest first."""
@@ -154,15 +159,56 @@ class DeviceTrack:
             state.agent = TabularAgent.from_state(state.agent.get_state())
         return state
 
-    def close_window(self, window: int, time_s: float) -> WindowEstimate:
-        """The live estimate once window ``window`` of the open play is over (from the
-        model as it stands: a play still waiting in ``closing`` is processed first)."""
+    def close_window(self, window: int, start_s: float, end_s: float,
+                     lag_windows: int = 0) -> list[WindowEstimate]:
+        """The live estimates due once window ``window`` (``[start_s, end_s)``) of the open
+        play is over, from the model as it stands (a play still waiting in ``closing`` is
+        processed first): with a lag of ``L`` windows, window ``window - L``'s, smoothed
+        on the windows up to this one (at the play's last window, the rest of the play's
+        too); none in a play's first ``L`` windows.
+
+        The user's corrections are known locations: a corrected window's estimate is its
+        corrected location (p = 1) and the estimates around it carry on from it; a
+        correction of windows already folded in folds the play in again with it, so the
+        estimate published at the end of the window a correction arrives in follows it
+        (when its span reaches back to the lagged window)."""
         if window == 0:
-            self.filter.reset()
-        loc, prob = self.filter.step(self.sums.window_mean(window))
-        estimate = WindowEstimate(self.open_play, window, time_s, loc, prob, self.filter.alpha)
-        self.live.append(estimate)
-        return estimate
+            if self.smoother.lag_windows != lag_windows:
+                self.smoother = FixedLagSmoother(self.localiser.model, lag_windows)
+            self.smoother.reset()
+            self._starts, self._used = [], []
+        if len(self._starts) != window:  # the play's first windows not closed here (resumed)
+            width_s = end_s - start_s
+            self._starts = [start_s - (window - k) * width_s for k in range(window)]
+            self._used = None
+        self._starts.append(start_s)
+        known = self._known(end_s)
+        if known[:-1] != self._used:  # a correction reached windows folded in, or a new model
+            self.smoother.reset()
+            for k, state in enumerate(known[:-1]):
+                self.smoother.step(self.sums.window_mean(k), _state(state))
+        self._used = known
+        due = self.smoother.step(self.sums.window_mean(window), _state(known[-1]))
+        if window == self.sums.total.shape[0] - 1:
+            due += self.smoother.flush()
+        estimates = []
+        for k, posterior in due:
+            best = int(posterior.argmax())
+            estimates.append(WindowEstimate(self.open_play, k, self._starts[k], best,
+                                            float(posterior[best]), posterior))
+        self.live.extend(estimates)
+        return estimates
+
+    def _known(self, end_s: float) -> list[int]:
+        """The corrections' location of each window of the open play closed so far, the
+        last ending at ``end_s`` (``NO_LABEL`` where none; a later correction wins)."""
+        ends = [*self._starts[1:], end_s]
+        known = [NO_LABEL] * len(ends)
+        for start, end, location in self.corrections:
+            for k, (a, b) in enumerate(zip(self._starts, ends, strict=True)):
+                if start < b and end > a:
+                    known[k] = location
+        return known
 
     def teach(self, start_s: float, end_s: float, location: int) -> None:
         """A correction: the wearer was at ``location`` from ``start_s`` to ``end_s`` (a
@@ -241,7 +287,8 @@ class DeviceTrack:
         self.mode, self.action = step.next_state, next_action
         self.played = True
         self._next()
-        self.filter = ForwardFilter(self.localiser.model)
+        self.smoother = FixedLagSmoother(self.localiser.model, self.smoother.lag_windows)
+        self._used = None  # the open play's windows closed so far: again, with the new model
         return record, rows
 
     def _next(self) -> None:
@@ -277,3 +324,8 @@ class DeviceTrack:
                 "boost": 0.0, "reward": math.nan, "oracles_on": False, "oracle_seconds": 0.0,
                 "n_oracle_labels": 0, "n_packets": 0, "play_seconds": end_s - start_s,
                 "n_taught": 0, **booking}
+
+
+def _state(location: int) -> int | None:
+    """A known location for the smoother (None: not known)."""
+    return None if location == NO_LABEL else location

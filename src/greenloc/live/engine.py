@@ -137,6 +137,7 @@ class Engine:
         self._dedup = Dedup()
         self._replaying = False
         self._silence_s = config.silence_warning_seconds
+        self._safe_when_away = config.safe_when_away
         self._started_s = time.time()
         self._silent: set[str] = set()
         self._seq: dict[str, int] = {}
@@ -151,9 +152,15 @@ class Engine:
         if self.bootstrap is not None:
             resumed += self.bootstrap.resume_tracks(deployment.timing.play_windows,
                                                     len(deployment.ap_names))
+        self.tracking.lag_windows = config.lag_windows
         self.tracking.resume(doc["origin_s"], resumed)
         self._replay_journal()
         self.presence.known.update(self.tracks)  # an earlier run may have announced them
+        if inbox.clock == "wall":  # a device not heard for away_seconds is away already
+            now_s = time.time()
+            for track in self.tracks.values():
+                heard = self.presence.heard.get(track.device, -math.inf)
+                track.away = track.away or now_s - heard >= config.away_seconds
 
     @property
     def tracks(self) -> dict[str, DeviceTrack]:
@@ -296,14 +303,24 @@ class Engine:
             self.log(f"new device {device!r} from play {play}")
             self.switch_cameras()
 
-    def estimate(self, track: DeviceTrack, estimate: WindowEstimate) -> None:
-        """Publish a window's live estimate, while the device is present (while it
-        bootstraps, the oracles' or the prior's: :class:`BootstrapTrack`)."""
+    def device_returned(self, device: str) -> None:
+        """A device that was away is heard: the cameras follow its controller again."""
+        if not self._replaying:
+            self.switch_cameras()
+
+    def estimate(self, track: DeviceTrack, estimates: list[WindowEstimate],
+                 end_s: float) -> None:
+        """Publish a window's live estimates, while the device is present and announced
+        (while it bootstraps, the oracles' or the prior's: :class:`BootstrapTrack`)."""
         if self._replaying:
             return
-        if self.presence.update(track.device, estimate.time_s + self.tracking.window_s):
+        if self.presence.update(track.device, end_s):
             if self.presence.shown(track.device):
-                self.estimates.window(track.device, estimate, track.upcoming_on)
+                for estimate in estimates:
+                    self.estimates.window(track.device, estimate, track.upcoming_on)
+        elif not track.away:  # silent for away_seconds: no longer asks for the oracles
+            track.away = True
+            self.switch_cameras()
 
     def windows_closed(self) -> None:
         """Send the estimates at once."""
@@ -395,10 +412,16 @@ class Engine:
 
     # ------------------------------------------------------------ the service
     def switch_cameras(self, force: bool = False) -> None:
-        """The home's switches on while any device's open play is in S1 (on with no
-        device)."""
-        tracks = self.tracks.values()
-        self.switches.switch(not tracks or any(t.upcoming_on for t in tracks),
+        """The home's switches on while any present device's open play is in S1; in
+        their safe state while no device is present (``[live] safe_when_away``; else on
+        while any device asks, on with no device)."""
+        tracks = list(self.tracks.values())
+        present = [t for t in tracks if not t.away]
+        if self._safe_when_away and not present:
+            self.switches.switch(None, time.monotonic(), force)
+            return
+        asking = present or tracks
+        self.switches.switch(not asking or any(t.upcoming_on for t in asking),
                              time.monotonic(), force)
 
     def check_switches(self) -> None:

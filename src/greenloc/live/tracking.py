@@ -49,8 +49,10 @@ class Sink(Protocol):
         """A reading of a device that was away."""
         ...
 
-    def estimate(self, track: DeviceTrack, estimate: WindowEstimate) -> None:
-        """A window of the device's open play ended: its live estimate."""
+    def estimate(self, track: DeviceTrack, estimates: list[WindowEstimate],
+                 end_s: float) -> None:
+        """A window of the device's open play ended at ``end_s``: the live estimates due
+        (none, one, or with a lag the play's last ones at its end)."""
         ...
 
     def windows_closed(self) -> None:
@@ -191,6 +193,8 @@ class Tracking:
         self.grid: PlayGrid | None = None
         self.next_window = 0
         self.defer_plays = False
+        self.lag_windows = 0
+        """The live estimates' fixed lag (``[live] lag_windows``)."""
         """Leave the processing of ended plays to :meth:`process_due` (the service loop
         calls it outside the network's callbacks, so the estimates go out first)."""
         self._due: list[int] = []
@@ -347,10 +351,11 @@ class Tracking:
         play, local = divmod(window, self.play_windows)
         if local == 0 and self._due:
             self.process_due()
-        start = self.grid.window_start(window)
+        start, end = self.grid.window_start(window), self.grid.window_start(window + 1)
         for track in self.tracks.values():
             if track.open_play == play:
-                self.sink.estimate(track, track.close_window(local, start))
+                self.sink.estimate(track, track.close_window(local, start, end,
+                                                             self.lag_windows), end)
         self.sink.windows_closed()
         if local == self.play_windows - 1:
             for track in self.tracks.values():
