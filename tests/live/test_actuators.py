@@ -18,6 +18,7 @@ from greenloc.live.actuators import (
     Booking,
     Switchboard,
     build_switches,
+    check_own_topics,
     service_topics,
     share_energy,
 )
@@ -274,8 +275,8 @@ def test_no_topic_is_one_switchs_command_and_anothers_state() -> None:
     ("greenloc/x/stats", "stats topic"),
     ("greenloc/x/presence", "presence topic"),
     ("greenloc/anyone/teach", "its teach messages (greenloc/+/teach)"),
-    ("homeassistant/switch/plug/config", "discovery prefix"),
-    ("homeassistant", "discovery prefix"),
+    ("homeassistant/switch/plug/config", "discovery topics (homeassistant/#)"),
+    ("homeassistant", "discovery topics"),
     ("frigate/events", "its camera messages"),
     ("espresense/devices/someone/kitchen-node", "its rss messages (espresense/devices/+/+)"),
     ("home/pir/anything", "its pir messages (home/pir/+)"),
@@ -286,7 +287,8 @@ def test_no_switch_topic_is_one_the_service_uses_otherwise(topic: str, purpose: 
                                                            role: str) -> None:
     plug = _plug(topic, "stat/b/POWER") if role == "command" else _plug("cmnd/b/POWER", topic)
     text = _refused({"camera:living": plug})
-    assert f"oracle camera:living: actuator {role}_topic: {role} topic {topic!r} is " in text
+    assert f"oracle camera:living: actuator {role}_topic: {role} topic {topic!r} is taken: " \
+        in text
     assert purpose in text, text
 
 
@@ -296,7 +298,7 @@ def test_switch_topics_follow_the_live_templates() -> None:
         {"camera:living": _plug("cmnd/b/POWER", "zigbee2mqtt/front_door")}, door=True)
     assert "the service's status topic" in _refused(
         {"camera:living": _plug("home/gl/status", "stat/b/POWER")}, {"base_topic": "home/gl"})
-    assert "discovery prefix" in _refused(
+    assert "discovery topics (ha/#)" in _refused(
         {"camera:living": _plug("cmnd/b/POWER", "ha/x")}, {"discovery_prefix": "ha"})
     # a Frigate state template that lands on the RSS topics
     assert "[live] detect_state_topic" in _refused(
@@ -327,4 +329,56 @@ def test_serve_and_replay_refuse_a_switch_answering_for_another_before_connectin
         assert len(lines) == 1 and lines[0].startswith(f"greenloc: error: {path}: [[oracles]]: "
                                                        "oracle camera:living: actuator "
                                                        "command_topic"), result.output
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]
+
+
+@pytest.mark.parametrize(("live", "words"), [
+    ({"base_topic": "home/pir"}, ("the service's status topic (home/pir/status) meets a "
+                                  "topic the service reads for its pir messages (home/pir/+)",)),
+    ({"base_topic": "espresense/devices"}, ("location topic of a device", "its rss messages")),
+    ({"base_topic": "frigate", "camera_topic": "frigate/status"}, ("its camera messages",)),
+    ({"discovery_prefix": "frigate"}, ("discovery topics (frigate/#)", "its camera messages")),
+    ({"discovery_prefix": "espresense"}, ("discovery topics", "its rss messages")),
+    ({"clock_topic": "greenloc/status"}, ("status topic", "its clock messages")),
+    ({"door_topic": "greenloc/{sensor}/play", "door_sensor": {"irk": "door:front"}},
+     ("play topic", "its door messages")),
+])
+def test_the_service_reads_none_of_its_own_topics(live: dict[str, Any],
+                                                  words: tuple[str, ...]) -> None:
+    dep = synth.deployment(door=True)
+    dep = replace(dep, live={**dep.live, **live})
+    with pytest.raises(GreenlocError) as info:
+        check_own_topics(live_config(dep), dep, "deployment.toml: [live]")
+    text = str(info.value)
+    assert text.startswith("deployment.toml: [live]: ") and "\n" not in text
+    for word in words:
+        assert word in text, text
+
+
+def test_the_default_topics_and_a_moved_base_are_fine() -> None:
+    for live in ({}, {"base_topic": "home/greenloc"}, {"discovery_prefix": "ha"}):
+        dep = synth.deployment(door=True)
+        dep = replace(dep, live={**dep.live, **live})
+        check_own_topics(live_config(dep), dep, "deployment.toml: [live]")
+
+
+def test_serve_and_replay_refuse_own_topics_before_connecting(home: dict[str, Path],
+                                                              tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from greenloc.cli import main
+    from tests.live.conftest import free_port
+    dep = synth.deployment()
+    dep = replace(dep, live={**dep.live, "base_topic": "home/pir"})
+    path = write_deployment(dep, tmp_path / "deployment.toml")
+    url = f"mqtt://127.0.0.1:{free_port()}"
+    for args in (["serve", "--model", str(home["model"]), "--state", str(tmp_path / "state"),
+                  "--device", synth.DEVICE],
+                 ["replay", "--recording", str(home["recording"]), "--device", synth.DEVICE]):
+        result = CliRunner().invoke(main, [*args, "--deployment", str(path), "--broker", url,
+                                           "--insecure"])
+        assert result.exit_code == 2, result.output
+        assert result.output.startswith(f"greenloc: error: {path}: [live]: the service's "
+                                        "status topic (home/pir/status)"), result.output
+        assert len(result.output.strip().splitlines()) == 1
         assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]

@@ -34,7 +34,7 @@ from greenloc.errors import GreenlocError
 from greenloc.live.adapters import Inbox
 from greenloc.live.config import SAFE_STATES, LiveConfig, camera_oracles
 from greenloc.live.stats import Stats
-from greenloc.live.topics import DeviceFilter, Template, filter_matches
+from greenloc.live.topics import DeviceFilter, Template, filter_matches, filters_overlap
 
 Publish = Callable[..., None]
 
@@ -118,19 +118,41 @@ SERVICE_WRITES = ("location", "play", "stats", "presence")
 """The leaves of ``<base>/<device>/...`` the service publishes (``teach`` it reads)."""
 
 
+def _reads(config: LiveConfig, deployment: Deployment) -> list[tuple[str, str]]:
+    """(topic filter, what for) of the adapters' subscriptions (any device, the replay
+    clock included)."""
+    inbox = Inbox(config, deployment, "payload", DeviceFilter(("*",)))
+    return [(f, f"a topic the service reads for its {a.kind} messages ({f})")
+            for a in inbox.adapters for f in a.subscriptions()]
+
+
+def _writes(config: LiveConfig) -> list[tuple[str, str]]:
+    """(topic filter, what for) of what the service publishes."""
+    return [(config.topic("status"), f"the service's status topic ({config.topic('status')})"),
+            *((config.topic("+", leaf), f"the service's {leaf} topic of a device "
+               f"({config.topic('<device>', leaf)})") for leaf in SERVICE_WRITES),
+            (f"{config.discovery_prefix}/#", "Home Assistant's discovery topics "
+             f"({config.discovery_prefix}/#)")]
+
+
 def service_topics(config: LiveConfig, deployment: Deployment) -> list[tuple[str, str]]:
     """(topic filter, what for) of every topic the service reads or writes besides the
-    switches': its adapters' subscriptions (any device, the replay clock included), its
-    status, its devices' topics and Home Assistant's discovery."""
-    inbox = Inbox(config, deployment, "payload", DeviceFilter(("*",)))
-    reads = [(f, f"a topic the service reads for its {a.kind} messages ({f})")
-             for a in inbox.adapters for f in a.subscriptions()]
-    writes = [(config.topic("status"), "the service's status topic"),
-              *((config.topic("+", leaf), f"the service's {leaf} topic of a device "
-                 f"({config.topic('<device>', leaf)})") for leaf in SERVICE_WRITES),
-              (f"{config.discovery_prefix}/#", "under Home Assistant's discovery prefix "
-               f"({config.discovery_prefix}/#)")]
-    return reads + writes
+    switches': its adapters' subscriptions, its status, its devices' topics and Home
+    Assistant's discovery."""
+    return _reads(config, deployment) + _writes(config)
+
+
+def check_own_topics(config: LiveConfig, deployment: Deployment, where: str) -> None:
+    """Refuse ``[live]`` topics (``where`` names the file and table) under which the
+    service would read what it writes itself: no topic it publishes (``base_topic``,
+    ``discovery_prefix``) is one it subscribes to for another purpose."""
+    reads = _reads(config, deployment)
+    for topic_filter, written in _writes(config):
+        for read_filter, read in reads:
+            if filters_overlap(topic_filter, read_filter):
+                raise GreenlocError(
+                    f"{where}: {written} meets {read}; the service would read its own "
+                    "messages: change base_topic or discovery_prefix, or that topic")
 
 
 _FRIGATE_KEYS = {"frigate_detect": ("detect_topic", "detect_state_topic"),
@@ -159,7 +181,7 @@ def _check_topics(uses: list[_Use], reserved: list[tuple[str, str]], where: str)
         for topic_filter, purpose in reserved:
             if filter_matches(topic_filter, topic):
                 raise GreenlocError(
-                    f"{where}: {what}: {role} topic {topic!r} is {purpose}; a switch needs "
+                    f"{where}: {what}: {role} topic {topic!r} is taken: {purpose}; a switch needs "
                     "topics of its own: change the switch's topic or that [live] key")
 
 

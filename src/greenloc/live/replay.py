@@ -33,7 +33,7 @@ import numpy as np
 from greenloc.datasets.deployment import Deployment, read_deployment
 from greenloc.datasets.folder import read_tables, recording_windows, window_tables
 from greenloc.errors import GreenlocError
-from greenloc.live.actuators import build_switches
+from greenloc.live.actuators import build_switches, check_own_topics
 from greenloc.live.adapters import (
     binary_sensor,
     espresense,
@@ -246,6 +246,7 @@ def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print)
                             "its id, not a pattern")
     deployment = read_deployment(options.deployment)
     config = live_config(deployment, options.deployment)
+    check_own_topics(config, deployment, f"{options.deployment}: [live]")
     switches = SwitchPlayer(config, deployment, f"{options.deployment}: [[oracles]]")
     events, cameras, play_windows, window_s = _events(deployment, config,
                                                       Path(options.recording), device)

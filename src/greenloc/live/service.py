@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from greenloc.controller import Settings, read_settings, start_from
 from greenloc.datasets.deployment import Deployment, read_deployment
 from greenloc.errors import GreenlocError
-from greenloc.live.actuators import build_switches
+from greenloc.live.actuators import build_switches, check_own_topics
 from greenloc.live.adapters import Inbox
 from greenloc.live.bootstrap import (
     BOOTSTRAP_FILE,
@@ -145,6 +145,7 @@ def read_setup(deployment_file: str | Path, model_dir: str | Path | None,
     ``bootstrap``); refuse either if it is bad."""
     deployment = read_deployment(deployment_file)
     config = live_config(deployment, deployment_file)
+    check_own_topics(config, deployment, f"{deployment_file}: [live]")
     build_switches(config, deployment, f"{deployment_file}: [[oracles]]")  # checked first
     settings = read_settings(deployment.controller, deployment.method,
                              f"{deployment_file}: [controller]")

@@ -52,6 +52,18 @@ def filter_matches(topic_filter: str, topic: str) -> bool:
     return len(levels) == len(parts)
 
 
+def filters_overlap(first: str, second: str) -> bool:
+    """Whether some topic name matches both MQTT topic filters (``+``, ``#``)."""
+    a, b = first.split("/"), second.split("/")
+    for x, y in zip(a, b, strict=False):
+        if "#" in (x, y):
+            return True
+        if x != y and "+" not in (x, y):
+            return False
+    longer = a if len(a) > len(b) else b
+    return len(a) == len(b) or (len(longer) == min(len(a), len(b)) + 1 and longer[-1] == "#")
+
+
 class DeviceFilter:
     """The devices to localise: ids or ``fnmatch`` patterns (``*``: any).
 
