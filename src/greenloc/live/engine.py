@@ -358,7 +358,8 @@ class Engine:
         if not self._replaying:
             self.switch_cameras()
             for record in records:
-                self.estimates.play(record)
+                if self.presence.present([record["device"]]):  # announced devices only
+                    self.estimates.play(record)
             lost = records[0]["lost"] if records else 0
             if lost:
                 self.log(f"play {play}: {lost} numbered message(s) never "
