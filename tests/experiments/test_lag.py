@@ -89,6 +89,15 @@ def test_study_scores_each_recording_left_out_as_validate_fits_and_scores_it() -
         assert rows.loc["filtered", "error_m"] == pytest.approx(
             localiser.distances_m[filtered[ok], seq.labels[ok]].mean())
         assert rows.loc["filtered", "delay_s"] == 0.0
+        starts = [stream.infos[i].start for i in range(stream.n_plays)]
+        moves = np.flatnonzero(filtered[1:] != filtered[:-1]) + 1
+        hours = seq.n_windows * CONFIG.window_seconds / 3600
+        assert rows.loc["filtered", "changes_per_h"] == pytest.approx(
+            np.isin(moves, starts, invert=True).sum() / hours)  # not across plays
+        both = ok[1:] & ok[:-1] & (seq.labels[1:] != seq.labels[:-1])
+        label_moves = np.flatnonzero(both) + 1
+        assert list(rows["label_changes_per_h"]) == pytest.approx(
+            [np.isin(label_moves, starts, invert=True).sum() / hours] * 3)
         # lag 3: 3 windows late but the last windows of each play, known at its end
         lengths = [stream.play(i).rss_dbm.shape[0] for i in range(stream.n_plays)]
         delay = sum(np.minimum(3, n - 1 - np.arange(n)).sum() for n in lengths) / sum(lengths)

@@ -48,10 +48,13 @@ SMOOTHED = "smoothed"
 POOLED = "all"
 """The ``recording`` of the rows pooled over every recording's labelled windows."""
 COLUMNS = ("recording", "estimate", "lag_windows", "delay_s", "n_labelled", "accuracy",
-           "error_m", "agree_smoothed")
+           "error_m", "agree_smoothed", "changes_per_h", "label_changes_per_h")
 """The study's columns: ``lag_windows`` is NaN for the smoothed estimate, ``delay_s``
 the mean delay over the windows (seconds after each window's end), ``agree_smoothed``
-the share of the windows (labelled or not) whose location is the smoothed one."""
+the share of the windows (labelled or not) whose location is the smoothed one,
+``changes_per_h`` how often the estimate moves from one window to the next within a
+play (per hour of windows) and ``label_changes_per_h`` how often the labels do (two
+labelled windows in a row that differ)."""
 
 
 def estimate_name(lag_windows: int) -> str:
@@ -87,11 +90,14 @@ def play_estimates(localiser: AdaptiveLocaliser, rss_dbm: FloatArray,
 def _sums(predicted: IntArray, delays: IntArray, truth: IntArray, smoothed: IntArray,
           distances_m: FloatArray) -> FloatArray:
     """Labelled windows, right ones, summed error (m), summed delay (windows), windows,
-    windows as smoothed."""
+    windows as smoothed, changes of the estimate, changes of the labels."""
     ok = truth != NO_LABEL
+    both = ok[1:] & ok[:-1]
     return np.array([ok.sum(), (predicted[ok] == truth[ok]).sum(),
                      distances_m[predicted[ok], truth[ok]].sum(), delays.sum(),
-                     predicted.shape[0], (predicted == smoothed).sum()], dtype=np.float64)
+                     predicted.shape[0], (predicted == smoothed).sum(),
+                     (predicted[1:] != predicted[:-1]).sum(),
+                     (both & (truth[1:] != truth[:-1])).sum()], dtype=np.float64)
 
 
 def lag_study(data: ValidationData, config: ValidationConfig,
@@ -109,14 +115,14 @@ def lag_study(data: ValidationData, config: ValidationConfig,
     estimates = [*(estimate_name(int(lag)) for lag in lags), SMOOTHED]
     lag_of = {**{estimate_name(int(lag)): float(lag) for lag in lags}, SMOOTHED: math.nan}
     window_s = config.window_seconds
-    totals = {e: np.zeros(6) for e in estimates}  # as _sums
+    totals = {e: np.zeros(8) for e in estimates}  # as _sums
     rows = []
     for run in range(len(names)):
         train_names, test_names = split_for_run(names, loo, run)
         model = fit_train(data.by_name(train_names), n_states, loo).model
         stream = SequenceStream(data.by_name(test_names), loo.play_windows, data.coords_m)
         localiser = AdaptiveLocaliser(model, stream.state_coords_m)
-        sums = {e: np.zeros(6) for e in estimates}
+        sums = {e: np.zeros(8) for e in estimates}
         for i in range(stream.n_plays):
             play = stream.play(i)
             estimated = play_estimates(localiser, play.rss_dbm, lags)
@@ -133,25 +139,29 @@ def lag_study(data: ValidationData, config: ValidationConfig,
 
 def _row(recording: str, estimate: str, lag: float, sums: FloatArray,
          window_s: float) -> dict[str, object]:
-    labelled, right, error_m, delay, windows, agree = sums
+    labelled, right, error_m, delay, windows, agree, changes, label_changes = sums
+    per_h = 3600.0 / (windows * window_s)
     return {"recording": recording, "estimate": estimate, "lag_windows": lag,
             "delay_s": delay / windows * window_s, "n_labelled": int(labelled),
             "accuracy": right / labelled if labelled else math.nan,
             "error_m": error_m / labelled if labelled else math.nan,
-            "agree_smoothed": agree / windows}
+            "agree_smoothed": agree / windows, "changes_per_h": changes * per_h,
+            "label_changes_per_h": label_changes * per_h}
 
 
 def lag_markdown(study: pd.DataFrame) -> str:
     """The study as two markdown tables: pooled over the windows (delay, accuracy,
-    error and agreement with the smoothed estimate of each estimate), then room accuracy
+    error, agreement with the smoothed estimate and changes of each estimate, and the
+    labels' changes), then room accuracy
     per recording, pooled, and the mean of the recordings (how ``greenloc validate``
     averages its runs)."""
     pooled = study[study["recording"] == POOLED]
-    lines = ["| estimate | mean delay (s) | room accuracy | mean error (m) | as smoothed |",
-             "|---|---:|---:|---:|---:|"]
+    lines = ["| estimate | mean delay (s) | room accuracy | mean error (m) | as smoothed "
+             "| changes per hour |", "|---|---:|---:|---:|---:|---:|"]
     lines += [f"| {r.estimate} | {r.delay_s:.1f} | {100 * r.accuracy:.1f} % | "
-              f"{r.error_m:.2f} | {100 * r.agree_smoothed:.1f} % |"
+              f"{r.error_m:.2f} | {100 * r.agree_smoothed:.1f} % | {r.changes_per_h:.0f} |"
               for r in pooled.itertuples()]
+    lines.append(f"| (the labels) | | | | | {pooled['label_changes_per_h'].iloc[0]:.0f} |")
     estimates = list(pooled["estimate"])
     lines += ["", "| recording | labelled windows | " + " | ".join(estimates) + " |",
               "|---|---:|" + "---:|" * len(estimates)]
