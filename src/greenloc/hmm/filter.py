@@ -10,7 +10,8 @@ miss probability with ``missing="hear"`` once the AP has heard in the stretch),
 folded in one step at a time. With hearing, the step at which an AP first hears
 in a stretch refolds the stretch so far (its earlier misses become evidence, as
 in the batch posterior of the stretch). Its distribution at step
-``t`` equals the last row of ``predict_proba`` of the steps ``0..t``.
+``t`` equals the last row of ``predict_proba`` of the steps ``0..t`` (to rounding;
+for probabilities below double precision see :class:`FixedLagSmoother`'s notes).
 
 :class:`FixedLagSmoother` waits ``L`` steps before it gives a step's estimate: after
 step ``t`` it gives row ``t - L`` of ``predict_proba`` of the steps ``0..t`` (a
