@@ -720,9 +720,13 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     (the bootstrap). Stops on SIGTERM or Ctrl-C; a restart resumes from STATE. See
     docs/live.md.
     """
+    from greenloc.hmm.kernel_cache import KernelCacheWarning
     from greenloc.live import ServeOptions
     from greenloc.live import serve as run_service
     from greenloc.localiser.bootstrap import BootstrapRule
+
+    # the start-up log says where the kernels are cached (the state folder at the latest)
+    warnings.filterwarnings("ignore", category=KernelCacheWarning)
 
     if forget_devices:
         from greenloc.live.forget import forget

@@ -353,7 +353,7 @@ def test_serve_runs_locked_down_with_its_cache_in_the_state_folder(
                                          *args),
                              stdout=open(log, "ab"), stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 900  # the kernels compile first (no cache yet)
         while "numba cache" not in log.read_text() and serve.poll() is None:
             assert time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
@@ -365,7 +365,7 @@ def test_serve_runs_locked_down_with_its_cache_in_the_state_folder(
     finally:
         code = stop(serve, log)
     text = log.read_text()
-    assert code == 0 and "Traceback" not in text, text
+    assert code == 0 and "Traceback" not in text and "warning" not in text, text
     assert f"numba cache {state / KERNEL_CACHE_DIR}/" in text, text
     assert list((state / KERNEL_CACHE_DIR).rglob("*.nbi")), text  # the kernels were saved
     plays = state / "devices" / safe_name(synth.DEVICE) / "plays.csv"
