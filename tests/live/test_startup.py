@@ -415,3 +415,33 @@ def test_serve_refuses_a_model_fitted_at_another_window_before_connecting(
     line = _one_line(result, "window_seconds", "the model was fitted at")
     assert str(model / "model.toml") in line
     assert _snapshot(tmp_path) == before and not (tmp_path / "state").exists()
+
+
+def test_serve_refuses_a_state_folder_that_is_another_input_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    recording = tmp_path / "rec"
+    shutil.copytree(home["recording"], recording)
+    model = tmp_path / "model"
+    shutil.copytree(home["model"], model)
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(home["deployment"], other / "deployment.toml")
+    password_file(tmp_path, "greenloc")
+    before = _snapshot(tmp_path)
+    for state, words in ((recording, ("it holds rss.csv: a recording",)),
+                         (recording / "state", (f"{recording.resolve()}, which holds it, holds "
+                                                "rss.csv",)),
+                         (model / "x", ("holds model.toml: a model folder",)),
+                         (other, ("holds deployment.toml: a deployment's folder",))):
+        line = _one_line(_serve(home, _nowhere(), state, tmp_path), *words,
+                         "never writes into its inputs")
+        assert line.startswith(f"greenloc: error: {state}: ")
+        assert _snapshot(tmp_path) == before
+    # a deployment's folder may hold the state folder, and without --model a state folder
+    # may hold the model its bootstrap fitted
+    StateDir.check_place(other / "state", None, other / "deployment.toml")
+    (tmp_path / "state" / "model").mkdir(parents=True)
+    shutil.copy(model / "model.toml", tmp_path / "state" / "model" / "model.toml")
+    StateDir.check_place(tmp_path / "state", None, home["deployment"])

@@ -35,10 +35,17 @@ from pathlib import Path
 from typing import Any
 
 from greenloc.atomic import check_not_an_input, check_output_dir, write_text
-from greenloc.datasets.deployment import Deployment
+from greenloc.datasets.deployment import DEPLOYMENT_FILE, Deployment
+from greenloc.datasets.folder import RSS_FILE
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack
-from greenloc.localiser import STATE_FILE, LocaliserState, load_state, save_state
+from greenloc.localiser import (
+    MODEL_INFO_FILE,
+    STATE_FILE,
+    LocaliserState,
+    load_state,
+    save_state,
+)
 from greenloc.records import LIVE_LOCATIONS, LIVE_PLAYS, Column
 
 SERVICE_FILE = "service.json"
@@ -74,6 +81,11 @@ def _holder(fd: int) -> str:
 def _locked(root: Path, holder: str) -> str:
     return (f"{root}: the state folder is in use by another greenloc serve ({holder}); "
             "stop it, or give this one another --state")
+
+
+_INPUT_MARKS = ((DEPLOYMENT_FILE, "deployment's folder"), (RSS_FILE, "recording"),
+                (MODEL_INFO_FILE, "model folder"), (STATE_FILE, "model folder"))
+"""Files that mark a folder as an input (a state folder holds none at its top)."""
 
 
 def _read_service(root: Path) -> dict[str, Any] | None:
@@ -142,14 +154,23 @@ class StateDir:
     def check_place(root: str | os.PathLike[str], model_dir: str | os.PathLike[str] | None,
                     deployment_file: str | os.PathLike[str]) -> None:
         """Refuse, creating nothing, a state folder that cannot be one (a file, not
-        writable), that is or lies inside the model folder, or that is the deployment's
-        folder (it may hold the state folder)."""
+        writable), that is or lies inside the model folder, that is the deployment's
+        folder (it may hold the state folder), or that is or lies inside any recording
+        or model folder, or is any deployment's folder (by the files that mark them)."""
         check_output_dir(root)
         deployment = Path(deployment_file)
         check_not_an_input(root, [] if model_dir is None else [("model folder (--model)",
                                                                  model_dir)],
                            [("deployment's folder", deployment if deployment.is_dir()
                              else deployment.parent)])
+        target = Path(root).resolve()
+        for folder in (target, *target.parents):
+            for name, what in _INPUT_MARKS:
+                if (folder / name).is_file() and (folder == target or name != DEPLOYMENT_FILE):
+                    where = "it" if folder == target else f"{folder}, which holds it,"
+                    raise GreenlocError(f"{root}: {where} holds {name}: a {what}, not a state "
+                                        "folder; greenloc never writes into its inputs: give "
+                                        "--state a folder of its own")
 
     @classmethod
     def check_resumable(cls, root: str | os.PathLike[str], deployment: Deployment) -> None:
