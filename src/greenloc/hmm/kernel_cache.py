@@ -28,11 +28,6 @@ from numba.core import event
 _config: Any = config
 """numba's settings (set from the NUMBA_ variables, so not known to the type checker)."""
 
-UNCACHED_COMPILE_S = 30
-"""Seconds the kernels of a service take to compile without a cache (measured by
-benchmarks/bench_numba_cache.py, rounded up), for the warning."""
-
-
 class KernelCacheWarning(UserWarning):
     """numba has no folder to cache the compiled kernels in: they compile in every
     process."""
@@ -105,9 +100,9 @@ class _FirstUncachedCompile(event.Listener):
         _warned.append(True)
         warnings.warn(f"numba cannot cache greenloc's compiled kernels (NUMBA_CACHE_DIR "
                       f"unset or not writable, nor the package's __pycache__ folder nor the "
-                      f"user's cache folder: {why}): they compile in every process (up to "
-                      f"about {UNCACHED_COMPILE_S} s); set NUMBA_CACHE_DIR to a writable "
-                      f"folder", KernelCacheWarning, stacklevel=2)
+                      f"user's cache folder: {why}): they compile again in every process, for "
+                      f"tens of seconds; set NUMBA_CACHE_DIR to a writable folder",
+                      KernelCacheWarning, stacklevel=2)
 
     def on_end(self, ev: event.Event) -> None:
         pass
