@@ -743,8 +743,13 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
         raise GreenlocError("--bootstrap-windows and --bootstrap-seconds are for a service "
                             "without --model (it bootstraps its model)")
     default = BootstrapRule()
-    rule = BootstrapRule(default.min_windows if bootstrap_windows is None else bootstrap_windows,
-                         default.max_seconds if bootstrap_seconds is None else bootstrap_seconds)
+    try:
+        rule = BootstrapRule(
+            default.min_windows if bootstrap_windows is None else bootstrap_windows,
+            default.max_seconds if bootstrap_seconds is None else bootstrap_seconds)
+    except GreenlocError as exc:  # the option, not the rule's field, named
+        option = "--bootstrap-windows" if "min_windows" in str(exc) else "--bootstrap-seconds"
+        raise GreenlocError(f"{option}: {exc}") from None
 
     ids = tuple(d.strip() for item in devices for d in item.split(",") if d.strip())
     options = ServeOptions(deployment=deployment_file, model=model_dir, broker=broker,

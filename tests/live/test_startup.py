@@ -445,3 +445,17 @@ def test_serve_refuses_a_state_folder_that_is_another_input_before_connecting(
     (tmp_path / "state" / "model").mkdir(parents=True)
     shutil.copy(model / "model.toml", tmp_path / "state" / "model" / "model.toml")
     StateDir.check_place(tmp_path / "state", None, home["deployment"])
+
+
+@pytest.mark.parametrize(("option", "value"), [
+    ("--bootstrap-windows", "0"), ("--bootstrap-windows", "100000000000"),
+    ("--bootstrap-seconds", "nan"), ("--bootstrap-seconds", "-1"),
+    ("--bootstrap-seconds", "inf"), ("--bootstrap-seconds", "1e300")])
+def test_serve_refuses_unbounded_bootstrap_options_before_connecting(
+        option: str, value: str, home: dict[str, Path], tmp_path: Path) -> None:
+    result = CliRunner().invoke(main, [
+        "serve", "--deployment", str(home["deployment"]), "--broker", _nowhere(),
+        "--state", str(tmp_path / "state"), "--device", synth.DEVICE, "--insecure",
+        option, value])
+    assert _one_line(result, "must be").startswith(f"greenloc: error: {option}: ")
+    assert not (tmp_path / "state").exists()
