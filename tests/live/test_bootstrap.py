@@ -7,6 +7,7 @@ resumes it."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 import tomllib
@@ -20,13 +21,16 @@ from click.testing import CliRunner
 
 import greenloc.live.bootstrap as bootstrap_module
 from greenloc.cli import main
+from greenloc.datasets import read_deployment, read_recording
+from greenloc.datasets.sphere import ENV_VAR, convert_sphere
 from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
 from greenloc.experiments.run import RunResult, run_command
 from greenloc.live.adapters.teach import correction
-from greenloc.live.bootstrap import BOOTSTRAP_FILE, MODEL_DIR
+from greenloc.live.bootstrap import BOOTSTRAP_FILE, MODEL_DIR, BootstrapTracking
 from greenloc.live.checkpoint import safe_name
 from greenloc.live.service import ServeOptions, model_of, read_setup
+from greenloc.live.windowing import assemble_play
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
@@ -153,7 +157,7 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert len(during) == 9 * int(synth.PLAY_S / synth.WINDOW_S)
     assert {e["source"] for e in during} == {"oracle", "prior"}
     assert all(e["probability"] == 1.0 for e in during if e["source"] == "oracle")
-    assert not any("source" in e for e in estimates if e["play"] >= 9)
+    assert not any("source" in e for e in estimates if e["play"] >= 10)  # 9: hand-over
     records = [json.loads(p) for t, p in loop.published if t.endswith("/play")]
     assert [r["play"] for r in records if r.get("bootstrap")] == list(range(9))
     assert (state / MODEL_DIR / "localiser.npz").is_file()
@@ -276,6 +280,33 @@ def test_serve_without_a_model_bootstraps_through_mosquitto(
     assert estimates and min(e["play"] for e in estimates) == 9
 
 
+def test_a_windows_oracle_states_are_the_plays(plain_home: dict[str, Path],
+                                               tmp_path: Path) -> None:
+    """The bootstrap's estimate reads each window's oracles as the play's assembly does."""
+    loop = _BootLoop(plain_home, tmp_path / "state")
+    done, seen = 0, []
+    for play in range(1, 9):
+        cut = next(i for i, e in enumerate(loop.events) if e.t >= 1000.0 + 30.0 * play + 29.5)
+        loop.run(loop.events[done:cut])
+        done = cut
+        tracking = loop.engine.tracking
+        assert isinstance(tracking, BootstrapTracking) and tracking.grid is not None
+        track = loop.engine.tracks[synth.DEVICE]
+        whole = assemble_play(tracking.deployment, tracking.grid, play, track.sums,
+                              tracking.oracles, None)
+        first = play * tracking.play_windows
+        windows = [tracking.window_data(first + k) for k in range(tracking.next_window - first)]
+        assert len(windows) >= 28
+        np.testing.assert_array_equal([w.oracle_states[0] for w in windows],
+                                      whole.oracle_states[:len(windows)])
+        np.testing.assert_array_equal([w.weak_states[0] for w in windows],
+                                      whole.weak_states[:len(windows)])
+        seen += [whole.oracle_states[:len(windows)], whole.weak_states[:len(windows)]]
+    loop.engine.close()
+    assert (np.concatenate(seen[::2]) != NO_LABEL).any()
+    assert (np.concatenate(seen[1::2]) != NO_LABEL).any()
+
+
 def test_the_first_fit_runs_off_the_message_loop(
         plain_home: dict[str, Path], booted_run: RunResult, tmp_path: Path,
         monkeypatch: pytest.MonkeyPatch) -> None:
@@ -313,3 +344,52 @@ def test_the_first_fit_runs_off_the_message_loop(
              if t.endswith("/location") and json.loads(p)["play"] == 9]
     assert play9[0]["source"] in ("oracle", "prior") and "source" not in play9[-1]
     assert any("bootstrap done after play 8" in line for line in loop.logged)
+
+
+@pytest.mark.skipif(not os.environ.get(ENV_VAR), reason=f"${ENV_VAR} not set")
+def test_serve_without_a_model_locates_a_sphere_recording_from_minute_one(
+        make_broker: Any, observe: Any, tmp_path: Path) -> None:
+    """One SPHERE recording at speed 200 into serve without a model (the bootstrap does
+    not end within it): a location for at least 90 % of its windows, each marked with
+    its source, the oracles' where a camera sees the person."""
+    convert_sphere(os.environ[ENV_VAR], tmp_path / "sphere", sequences=["00001"])
+    home = {"deployment": tmp_path / "sphere" / "deployment.toml",
+            "recording": tmp_path / "sphere" / "00001"}
+    dep = read_deployment(home["deployment"])
+    rec = read_recording(home["recording"], dep)
+    broker: Broker = make_broker()
+    observer: Observer = observe(broker)
+    state, log = tmp_path / "state", tmp_path / "serve.log"
+    device = "sphere-wearer"
+    proc = greenloc("serve", "--deployment", str(home["deployment"]), "--broker",
+                    broker.url, "--state", str(state), "--username", "admin",
+                    "--password-file", str(password_file(tmp_path, "admin")), "--device",
+                    device, "--clock", "payload", log=log)
+    observer.wait(lambda: b"online" in observer.messages.get("greenloc/status", [])
+                  or proc.poll() is not None, 60, "the service to be online")
+    assert proc.poll() is None, log.read_text()
+    rlog = tmp_path / "replay.log"
+    topic, last_play = f"greenloc/{device}/location", rec.n_windows // 60 - 1
+    try:
+        rep = greenloc("replay", "--recording", str(home["recording"]), "--deployment",
+                       str(home["deployment"]), "--broker", broker.url, "--device", device,
+                       "--username", "admin", "--password-file",
+                       str(password_file(tmp_path, "admin")), "--speed", "200", log=rlog)
+        assert rep.wait(600) == 0, rlog.read_text()
+        observer.wait(lambda: any(json.loads(p)["play"] == last_play for p in
+                                  observer.messages.get(f"greenloc/{device}/play", [])),
+                      60, "the record of the recording's last whole play")
+    finally:
+        assert stop(proc, log) == 0, log.read_text()
+    observer.wait_offline()
+    estimates = [json.loads(p) for p in observer.messages[topic] if p]
+    windows = {(e["play"], e["window"]) for e in estimates}
+    assert len(windows) >= 0.9 * rec.n_windows, (len(windows), rec.n_windows)
+    assert {e["source"] for e in estimates} == {"oracle", "prior"}
+    hard = rec.hard_states()
+    first = round((estimates[0]["time"] - rec.window_start_s[0]) / dep.timing.window_seconds) \
+        - (estimates[0]["play"] * 60 + estimates[0]["window"])
+    for e in estimates:
+        k = first + e["play"] * 60 + e["window"]
+        if 0 <= k < rec.n_windows and hard[k] != NO_LABEL:
+            assert e["source"] == "oracle" and e["location"] == dep.locations[hard[k]]

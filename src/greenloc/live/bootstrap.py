@@ -41,7 +41,7 @@ from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.tracking import Sink, Tracking
-from greenloc.live.windowing import PlayData, RssSums, assemble_play
+from greenloc.live.windowing import OracleTracker, PlayData, PlayGrid, RssSums, assemble_play
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder
 from greenloc.localiser.bootstrap import (
     BootstrapEvidence,
@@ -130,9 +130,9 @@ class BootstrapTrack(DeviceTrack):
         self.corrections: list[tuple[float, float, int]] = []
         self.evidence = evidence
         self.prior = prior
-        self.assemble: Callable[[int, RssSums], PlayData] | None = None
-        """The open play so far by the recording reader's rules (the tracking core's
-        :func:`~greenloc.live.windowing.assemble_play`; set by :class:`BootstrapTracking`)."""
+        self.assemble: Callable[[int], PlayData] | None = None
+        """One window (by its global index) as the recording reader's rules assemble it
+        (:meth:`BootstrapTracking.window_data`, which sets it)."""
 
     @property
     def plays_done(self) -> int:
@@ -148,10 +148,10 @@ class BootstrapTrack(DeviceTrack):
             self.live = []
         hard, weak = NO_LABEL, NO_LABEL
         if self.assemble is not None:
-            data = self.assemble(self.open_play, self.sums)
-            taught = int(self.taught(data)[window])
-            hard = taught if taught != NO_LABEL else int(data.oracle_states[window])
-            weak = int(data.weak_states[window])
+            data = self.assemble(self.open_play * self.sums.total.shape[0] + window)
+            taught = int(self.taught(data)[0])
+            hard = taught if taught != NO_LABEL else int(data.oracle_states[0])
+            weak = int(data.weak_states[0])
         loc, prob, probs, source = self.prior.step(self.sums.window_mean(window), weak, hard)
         return [WindowEstimate(self.open_play, window, start_s, loc, prob, probs, source)]
 
@@ -203,6 +203,9 @@ class BootstrapTracking(Tracking):
                  initial: AdaptiveLocaliser | None, *args: Any, **kwargs: Any) -> None:
         super().__init__(deployment, initial, *args, **kwargs)  # type: ignore[arg-type]
         self.bootstrap = bootstrap
+        self._window_view = OracleTracker(deployment)
+        """The detections that reach one window (:meth:`window_data`)."""
+        self._no_rss = RssSums(1, len(deployment.ap_names))
 
     def _close_window(self, window: int) -> None:
         if self.bootstrap.fitting is not None and self.bootstrap.fitting.done() \
@@ -235,7 +238,7 @@ class BootstrapTracking(Tracking):
         play = self.open_play
         track = BootstrapTrack(device, play, self.play_windows, len(self.deployment.ap_names),
                                self.bootstrap.evidence, self.bootstrap.prior())
-        track.assemble = self._assemble
+        track.assemble = self.window_data
         self.tracks[device] = track
         self.sink.device_added(device, play)
         return track
@@ -245,11 +248,20 @@ class BootstrapTracking(Tracking):
         super().resume(origin_s, tracks)
         for track in tracks:
             if isinstance(track, BootstrapTrack):
-                track.assemble = self._assemble
+                track.assemble = self.window_data
 
-    def _assemble(self, play: int, sums: RssSums) -> PlayData:
+    def window_data(self, window: int) -> PlayData:
+        """Window ``window`` alone as a play of one window by
+        :func:`~greenloc.live.windowing.assemble_play` (its oracles' states as the play's
+        assembly gives them there), from the detections that reach it."""
         assert self.grid is not None
-        return assemble_play(self.deployment, self.grid, play, sums, self.oracles, None)
+        start = self.grid.window_start(window)
+        end = start + self.window_s
+        for sensor, part in zip(self.oracles.sensors, self._window_view.sensors, strict=True):
+            part.closed = [r for r in sensor.closed if r[0] <= end and r[1] >= start]
+            part.open = {k: v for k, v in sensor.open.items() if v[0] <= end}
+        return assemble_play(self.deployment, PlayGrid(start, self.window_s, 1), 0,
+                             self._no_rss, self._window_view, None)
 
 
 class Bootstrap:
