@@ -124,6 +124,8 @@ def test_bad_messages_are_counted_dropped_and_exported(home: dict[str, Path], ma
         device = synth.DEVICE
         rss = f"espresense/devices/{device}/kitchen-node"
         sender.publish(rss, json.dumps({"rssi": -55.0, "timestamp": 1000.2}), qos=1)
+        sender.publish(rss.replace("kitchen", "living"),  # two nodes: the device announced
+                       json.dumps({"rssi": -60.0, "timestamp": 1000.3}), qos=1)
         for _, topic, payload in BAD:
             body = payload if isinstance(payload, bytes) else json.dumps(
                 payload if "timestamp" in payload else {**payload, "timestamp": 1000.4})
@@ -143,7 +145,7 @@ def test_bad_messages_are_counted_dropped_and_exported(home: dict[str, Path], ma
         assert len(observer.messages[f"greenloc/{device}/location"]) == 3  # still localising
         assert serve.poll() is None
         doc = json.loads(observer.messages[stats_topic][-1])
-        assert doc["accepted"] == {"rss": 4}
+        assert doc["accepted"] == {"rss": 5}
         assert doc["dropped"]["rss_out_of_range"] == 2
     finally:
         sender.loop_stop()
