@@ -194,3 +194,26 @@ def test_any_payload_is_a_message_or_a_reason(payload: bytes, topic: str, clock:
         _inbox(clock).parse(topic, payload, 100_000.0)
     except Reject as exc:
         assert exc.reason in REASONS or exc.reason in IGNORED
+
+
+def _event(kind: str, start_s: float, end_s: float | None) -> bytes:
+    after = {"id": "e1", "camera": "kitchen_cam", "label": "person", "start_time": start_s,
+             "end_time": end_s}
+    return json.dumps({"type": kind, "after": after}).encode()
+
+
+@pytest.mark.parametrize(("kind", "start_s", "end_s"), [
+    ("new", 100_000.0 + 1e6, None), ("update", 100_061.0, None),
+    ("end", 99_000.0, 1e15), ("end", 99_000.0, 100_120.0)])
+def test_a_camera_event_dated_ahead_is_refused(kind: str, start_s: float,
+                                               end_s: float | None) -> None:
+    """An end far ahead would mark the person in the camera's view for every window to
+    come."""
+    assert _reason("wall", "frigate/events", _event(kind, start_s, end_s),
+                   100_000.0) == "event_future"
+
+
+def test_a_camera_event_a_little_ahead_is_taken() -> None:
+    parsed = _inbox("wall").parse("frigate/events", _event("end", 99_000.0, 100_030.0),
+                                  100_000.0)
+    assert parsed is not None and parsed[1].end_s == 100_030.0  # type: ignore[union-attr]

@@ -40,6 +40,8 @@ KIND = "camera"
 REASONS: dict[str, str] = {
     "unknown_camera": "event from a camera that is not an oracle of the deployment",
     "bad_event": "person event without a valid type, id, start_time or end_time",
+    "event_future": "person event whose start_time or end_time is more than a minute "
+                    "after the message's time",
 }
 IGNORED: dict[str, str] = {
     "other_label": "an event of another label than [live] camera_label",
@@ -50,6 +52,10 @@ IGNORED: dict[str, str] = {
 """Why a Frigate event is dropped."""
 
 EVENT_TYPES = ("new", "update", "end")
+MAX_AHEAD_S = 60.0
+"""How far an event's times may lie after the message's time (Frigate's host and the
+service's disagreeing a little); later ones would mark the person in the camera's
+view for windows to come."""
 
 
 class FrigateEvents:
@@ -121,6 +127,9 @@ class FrigateEvents:
             end = seconds(after.get("end_time"), "end_time", "bad_event")
             if end < start:
                 raise Reject("bad_event", f"end_time {end} before start_time {start}")
+        if max(start, start if end is None else end) > t + MAX_AHEAD_S:
+            raise Reject("event_future", f"start_time {start:g}, end_time {end}: more than "
+                         f"{MAX_AHEAD_S:g} s after the message's time {t:g}")
         return HardDetection(t, oracle, event_id, start, end)
 
 
