@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import gc
 import os
 import sys
 import time
@@ -84,6 +85,9 @@ class _Group(click.Group):
                 text = (f"{command or 'the command'} saves nothing before it finishes (it does "
                         "not resume): run the same command again to start over")
             click.echo(f"greenloc: interrupted; {text}", err=True)
+            # the interpreter's teardown then collects no garbage: a second or more
+            # on a loaded machine, after numba and pandas, that a Ctrl-C should not wait
+            gc.freeze()
             sys.exit(130)
 
 

@@ -31,6 +31,7 @@ from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
+from multiprocessing import util as mp_util
 from types import FrameType
 from typing import Any, Protocol
 
@@ -141,6 +142,7 @@ def _interruptible() -> Iterator[None]:
     def exit_now(signum: int, frame: FrameType | None) -> None:
         os.write(2, f"greenloc: {signal.Signals(signum).name} again: exiting now; "
                     f"{RESUME_HINT}\n".encode())
+        _kill_workers()
         os._exit(128 + signum)
 
     def interrupt(signum: int, frame: FrameType | None) -> None:
@@ -238,6 +240,22 @@ def _sigint_blocked() -> Iterator[None]:
                 signal.raise_signal(signal.SIGINT)
 
 
+_POOLS: set[ProcessPoolExecutor] = set()
+"""The local pools running now (what a second Ctrl-C kills before exiting)."""
+
+
+def _kill_workers() -> None:
+    """Kill every worker of the running pools, then unlink the pools' semaphores, as
+    the exit that ``os._exit`` skips would (else multiprocessing's resource tracker
+    reports them leaked, in lines of its own, after this process is gone)."""
+    for pool in list(_POOLS):
+        for process in list((pool._processes or {}).values()):
+            with contextlib.suppress(OSError, ValueError):
+                process.kill()
+    # the semaphores' finalizers (exit priority 0; the queues' joins, below 0, wait)
+    mp_util._run_finalizers(0)  # type: ignore[attr-defined]
+
+
 def _call(task: Task) -> pd.DataFrame:
     return task(_SHARED)
 
@@ -252,6 +270,7 @@ def _execute_pool(tasks: Sequence[Task], n: int,
     # keep a bounded number of tasks in flight so finished ones are saved early
     limit = 2 * n
     finished = False
+    _POOLS.add(pool)
     try:
         while queue or pending:
             while queue and len(pending) < limit:
@@ -267,7 +286,8 @@ def _execute_pool(tasks: Sequence[Task], n: int,
         if finished:
             pool.shutdown(wait=True)
         else:
-            _stop_pool(pool, pending)
+            _stop_pool(pool)
+        _POOLS.discard(pool)
 
 
 def _pool_result(fut: Future[pd.DataFrame], key: str) -> pd.DataFrame:
@@ -280,21 +300,20 @@ def _pool_result(fut: Future[pd.DataFrame], key: str) -> pd.DataFrame:
             "processes), or pass workers=1") from None
 
 
-def _stop_pool(pool: ProcessPoolExecutor, pending: dict[Future[pd.DataFrame], str]) -> None:
-    """Cancel the pending tasks and end the workers without waiting for running ones."""
-    for fut in pending:
-        fut.cancel()
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Kill the workers at once, whatever they are doing (running a task, compiling
+    the kernels, starting up): their tasks in flight are lost either way, and a worker
+    busy in compiled code would answer a gentler signal only when done. The executor
+    then fails the pending tasks itself (cancelling them first would have its thread
+    fail on them, with a traceback, in Python 3.11)."""
     # the executor has no public handle on its processes; without ending them,
     # shutdown waits for the running tasks
     processes = list((pool._processes or {}).values())
     for process in processes:
-        process.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
+        process.kill()
+    pool.shutdown(wait=False)
     for process in processes:
         process.join(_STOP_WORKER_S)
-        if process.is_alive():
-            process.kill()
-            process.join(_STOP_WORKER_S)
 
 
 # ----------------------------------------------------------------------------- Dask
