@@ -459,3 +459,11 @@ def test_serve_refuses_unbounded_bootstrap_options_before_connecting(
         option, value])
     assert _one_line(result, "must be").startswith(f"greenloc: error: {option}: ")
     assert not (tmp_path / "state").exists()
+
+
+def test_serve_refuses_more_devices_than_it_tracks_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    many = ",".join(f"irk:{i:08x}" for i in range(256))  # and _serve's own --device
+    line = _one_line(_serve(home, _nowhere(), tmp_path / "state", tmp_path, "--device", many),
+                     "257 devices named", "max_devices (256)")
+    assert "broker" not in line and not (tmp_path / "state").exists()

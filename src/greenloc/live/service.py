@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.controller import Settings, read_settings, start_from
+from greenloc.controller import Settings, read_settings, start_from, warm_up
 from greenloc.datasets.deployment import Deployment, read_deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.actuators import build_switches, check_own_topics
@@ -59,7 +59,6 @@ from greenloc.live.mqtt import (
 )
 from greenloc.live.publishers import Publish
 from greenloc.live.topics import DeviceFilter
-from greenloc.live.warmup import warm_up
 from greenloc.localiser import MODEL_INFO_FILE, AdaptiveLocaliser, load_model_folder
 from greenloc.localiser.bootstrap import BootstrapRule
 from greenloc.observations import symmetric_weak_table
@@ -195,6 +194,10 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     broker = parse_broker(options.broker)
     credentials = read_credentials(options.username, options.password_file, options.insecure)
     patterns = tuple(check_device_pattern(d) for d in options.devices) or config.devices
+    if len(set(patterns)) > config.max_devices:
+        raise GreenlocError(f"{len(set(patterns))} devices named (--device, or [live] "
+                            f"devices), more than [live] max_devices ({config.max_devices}); "
+                            "name fewer, or use a pattern")
     inbox = Inbox(config, setup.deployment, options.clock, DeviceFilter(patterns))
     StateDir.check_resumable(options.state, setup.deployment)
     # the TLS files, the credentials and the broker checked before anything is written
