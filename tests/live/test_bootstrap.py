@@ -277,7 +277,8 @@ def test_serve_without_a_model_bootstraps_through_mosquitto(
         booted_run.summary["bootstrap"]["energy_j"] - FOUND_ON_J)
     assert any(not p["done"] and p["missing"] for p in progress)  # progress shown on the way
     estimates = [json.loads(p) for p in observer.messages[f"greenloc/{synth.DEVICE}/location"]]
-    assert estimates and min(e["play"] for e in estimates) == 9
+    assert estimates and min(e["play"] for e in estimates) == 0  # from minute one
+    assert {e.get("source") for e in estimates if e["play"] < 9} == {"oracle", "prior"}
 
 
 def test_a_windows_oracle_states_are_the_plays(plain_home: dict[str, Path],
