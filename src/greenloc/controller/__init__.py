@@ -33,10 +33,11 @@ from greenloc.controller.settings import (
     start_from,
 )
 from greenloc.controller.step import SensingStep, sensing_step
+from greenloc.controller.warmup import warm_up
 
 __all__ = ["A1", "A2", "CONTROLLER_RANGES", "DEFAULT_POLICY", "FIT_RANGES", "FIXED_POLICIES",
            "KEY_ALIASES", "LEARNING_POLICIES", "METHOD_RANGES", "MODE_NAMES", "POLICIES", "S1",
            "S2", "SETTINGS_RANGES", "Controller", "ControllerSettings", "MethodSettings",
            "SensingStep", "Settings", "base_reward", "boost", "check_method", "check_policy",
            "mode_space",
-           "read_settings", "sensing_step", "start_from"]
+           "read_settings", "sensing_step", "start_from", "warm_up"]
