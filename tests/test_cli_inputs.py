@@ -1219,3 +1219,80 @@ def test_convert_sphere_refuses_labels_off_the_rss(tmp_path: Path) -> None:
     line = _refused(_invoke("convert-sphere", str(root), str(dst)))
     assert "do not overlap the recording's RSS" in line and str(labels) in line, line
     assert not dst.exists()
+
+
+# ------------------------------------------------------- issue 25: tracebacks, names
+
+
+@pytest.mark.parametrize("value", ['{ type = ["tasmota"], device = "p" }', "{ type = { a = 1 } }",
+                                   "{ type = 3 }"])
+def test_an_actuator_type_that_is_not_a_name_is_refused(house: tuple[Path, Path],
+                                                        tmp_path: Path, value: str) -> None:
+    import tomllib
+
+    home, _ = house
+    dep = home / "deployment.toml"
+    text = dep.read_text()
+    dep.write_text(text.replace("switch_on_j = 5.0\n", f"switch_on_j = 5.0\nactuator = {value}\n",
+                                1))
+    kind = tomllib.loads(f"a = {value}")["a"]["type"]
+    out = tmp_path / "m"
+    line = _refused(_invoke("fit", "--deployment", str(dep), "--train", str(home / "train-1"),
+                            "--out", str(out)))
+    assert line.endswith(f"[[oracles]] 'camera:cell5': actuator needs a type (a name), got "
+                         f"{kind!r}"), line
+    assert line.startswith(f"greenloc: error: {dep}: line "), line
+    assert not out.exists()
+
+
+def test_a_recording_that_is_a_symlink_to_itself_is_refused(house: tuple[Path, Path],
+                                                             tmp_path: Path) -> None:
+    import shutil
+
+    home, model = house
+    train = home / "train-1"
+    shutil.rmtree(train)
+    train.symlink_to("train-1")
+    out = tmp_path / "m"
+    loop = ("a loop of symbolic links (a link that leads back to itself); give the folder or "
+            "file itself")
+    _exact(_invoke("fit", "--deployment", str(home / "deployment.toml"), "--train", str(train),
+                   "--out", str(out)),
+           f"Invalid value for '--train': {train}: {loop} (see 'main fit --help')")
+    _exact(_run_model(home, model, out, "--stream", str(train)),
+           f"Invalid value for '--stream': {train}: {loop} (see 'main run --help')")
+    assert not out.exists()
+
+
+def test_example_into_a_symlink_to_an_empty_folder_writes_into_that_folder(
+        tmp_path: Path) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    link = tmp_path / "dst"
+    link.symlink_to(empty)
+    result = _invoke("example", str(link))
+    assert result.exit_code == 0, result.output
+    assert link.is_symlink() and (empty / "deployment.toml").is_file()
+    assert sorted(p.name for p in empty.iterdir()) == ["deployment.toml", "stream", "train-1",
+                                                       "train-2"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dst", "empty"]  # no leftovers
+
+
+@pytest.mark.parametrize(("args", "line"), [
+    (["--scenario", "l"], "scenario 'l' is not scenario 'L' (scenario names are "
+                          "case-sensitive): write L, or name a study of your own otherwise"),
+    (["--scenario", "b", "--train-sequences", "00001"],
+     "scenario 'b' is not scenario 'B' (scenario names are case-sensitive): write B, or name "
+     "a study of your own otherwise"),
+    (["--scenario", "mine"],
+     "scenario 'mine' is none of A, B, L, S: a study of your own names its sequences "
+     "(--train-sequences or --test-sequences, or the config file's train_sequences or "
+     "test_sequences); for a preset's protocol, choose the preset"),
+])
+def test_validate_refuses_a_scenario_name_that_would_run_another_protocol(
+        tmp_path: Path, args: list[str], line: str) -> None:
+    sphere = _sphere_folder(tmp_path / "sphere")
+    out = tmp_path / "v"
+    _exact(_invoke("validate", "--sphere", str(sphere), "--out", str(out), "--runs", "1",
+                   "--no-progress", *args), line)
+    assert not out.exists()

@@ -97,12 +97,18 @@ _RESUMABLE = ("simulate", "validate", "reproduce", "serve")
 
 class _PathType(click.Path):
     """A path option or argument; an empty path (which would mean the current
-    folder) or one with a NUL character is refused."""
+    folder), one with a NUL character or a loop of symbolic links is refused."""
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> Any:
         if isinstance(value, str) and (not value.strip() or "\0" in value):
             self.fail("an empty path (or one with a NUL character) is not a path", param, ctx)
+        try:
+            os.stat(value)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                self.fail(f"{value}: a loop of symbolic links (a link that leads back to "
+                          "itself); give the folder or file itself", param, ctx)
         return super().convert(value, param, ctx)
 
 

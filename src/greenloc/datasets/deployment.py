@@ -223,6 +223,8 @@ def _actuator(value: object, where: str) -> Actuator:
         raise GreenlocError(f"{where}: actuator must be a type name or a table, got {value!r}")
     table = dict(value)
     kind = table.pop("type", None)
+    if not isinstance(kind, str):
+        raise GreenlocError(f"{where}: actuator needs a type (a name), got {kind!r}")
     if kind in SWITCH_PRESETS:
         device = table.pop("device", None)
         if table:
@@ -234,8 +236,6 @@ def _actuator(value: object, where: str) -> Actuator:
                                 f"topic level), got {device!r}")
         return Actuator("switch", **SWITCH_PRESETS[kind](device))
     if kind != "switch":
-        if not isinstance(kind, str):
-            raise GreenlocError(f"{where}: actuator needs a type, got {kind!r}")
         if table:
             raise GreenlocError(f"{where}: actuator {kind!r} takes no other key, got "
                                 f"{', '.join(sorted(table))}")

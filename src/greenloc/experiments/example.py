@@ -167,18 +167,22 @@ def write_example(dst: str | os.PathLike[str], seed: int = 0) -> Path:
 
 
 def copy_example(dst: str | os.PathLike[str]) -> Path:
-    """Copy the shipped example deployment into ``dst`` (a new or empty folder), whole or
-    not at all: into a temporary folder beside it, then moved to it."""
+    """Copy the shipped example deployment into ``dst`` (a new or empty folder, or a
+    symbolic link to an empty folder: into the folder it leads to), whole or not at all:
+    into a temporary folder beside it, then moved to it."""
     if not os.fspath(dst).strip():
         raise GreenlocError("the example's folder is an empty path; give a folder name")
-    where = Path(dst)
-    if where.exists() and (not where.is_dir() or any(where.iterdir())):
-        raise GreenlocError(f"{where}: exists and is not an empty folder; choose another")
+    given = Path(dst)
+    if given.exists() and (not given.is_dir() or any(given.iterdir())):
+        raise GreenlocError(f"{given}: exists and is not an empty folder; choose another")
+    # the link stays, and leads to the example (os.replace would not replace a link's
+    # folder, and the folder is not the link's to remove)
+    where = given.resolve() if given.is_symlink() and given.is_dir() else given
     try:
         where.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{where.name}.", suffix=".tmp", dir=where.parent))
     except OSError as exc:
-        raise GreenlocError(f"{where}: cannot write the example ({exc.strerror})") from None
+        raise GreenlocError(f"{given}: cannot write the example ({exc.strerror})") from None
     try:
         shutil.copytree(example_path(), tmp, dirs_exist_ok=True)
         mask = os.umask(0)
@@ -189,8 +193,8 @@ def copy_example(dst: str | os.PathLike[str]) -> Path:
         os.replace(tmp, where)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise GreenlocError(f"{where}: cannot write the example ({exc.strerror})") from None
+        raise GreenlocError(f"{given}: cannot write the example ({exc.strerror})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return where
+    return given

@@ -474,14 +474,33 @@ def apply_scenario(config: ValidationConfig, *, keep_sequences: bool = False
 
     A scenario of :data:`SCENARIOS` sets both lists (A: none, so 3 random training
     sequences per run; B: the changed environment) unless ``keep_sequences`` (the
-    caller chose the sequences); another scenario name is a user's own and is
-    left as it is.
+    caller chose the sequences); another scenario name is a user's own, the label
+    of the sequences they chose, and is left as it is. A name that differs from a
+    preset only by case (``l`` for ``L``), or one of the user's own without their
+    sequences, is refused: either would run the default protocol under another name.
     """
     preset = SCENARIOS.get(config.scenario)
+    if preset is None:
+        _check_own_scenario(config.scenario, keep_sequences)
     if preset is None or keep_sequences:
         return config
     values: dict[str, Any] = {"train_sequences": (), "test_sequences": (), **preset}
     return replace(config, **values)
+
+
+def _check_own_scenario(name: str, chosen: bool) -> None:
+    """Refuse a study name of the user's own that a preset's would be mistaken for, or
+    that labels no sequences of theirs."""
+    like = [preset for preset in SCENARIOS if preset.casefold() == name.casefold()]
+    if like:
+        raise GreenlocError(f"scenario {name!r} is not scenario {like[0]!r} (scenario names "
+                            f"are case-sensitive): write {like[0]}, or name a study of your "
+                            "own otherwise")
+    if not chosen:
+        raise GreenlocError(f"scenario {name!r} is none of {', '.join(SCENARIOS)}: a study of "
+                            "your own names its sequences (--train-sequences or "
+                            "--test-sequences, or the config file's train_sequences or "
+                            "test_sequences); for a preset's protocol, choose the preset")
 
 
 def scenario_config(name: str, base: ValidationConfig | None = None) -> ValidationConfig:
