@@ -50,7 +50,7 @@ from greenloc.localiser.bootstrap import (
     fit_sequences,
 )
 from greenloc.localiser.folder import evidence_info, fit_info, oracles_info
-from greenloc.localiser.prior import PriorFilter
+from greenloc.localiser.prior import WEAK_HIT_PROB, PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table, with_corrections
 
 BOOTSTRAP_FILE = "bootstrap.npz"
@@ -458,10 +458,11 @@ class Bootstrap:
 
     def prior(self) -> PriorFilter:
         """A device's estimate until the first model (:mod:`greenloc.localiser.prior`),
-        the weak sensors weighed by ``[live] pir_hit_prob``'s table, else the symmetric
-        sensor of the fit's ``weak_hit_prob`` (none with ``weak_model = "none"``)."""
+        the weak sensors weighed by ``[live] pir_hit_prob``'s table, else the prior's
+        (:data:`~greenloc.localiser.prior.WEAK_HIT_PROB`; none with ``weak_model =
+        "none"``)."""
         dep, fit = self.deployment, self.plan.settings.fit
         table = self.plan.pir_table
         if table is None and fit.weak_model != "none" and dep.n_locations > 1:
-            table = symmetric_weak_table(dep.n_locations, fit.weak_hit_prob)
+            table = symmetric_weak_table(dep.n_locations, WEAK_HIT_PROB)
         return PriorFilter(dep.coords_m, dep.ap_positions_m, dep.timing.window_seconds, table)

@@ -16,8 +16,8 @@ the forward filter of an HMM built from the deployment alone (``"prior"``):
   compared about their means over the APs heard), Gaussian with ``SPREAD_DB``. An AP
   without a position, or a window with fewer than two of them heard, says nothing.
 * **Weak sensors**: a motion sensor's or a door's report weighs each location by the
-  weak sensors' table (the symmetric sensor of the fit's ``weak_hit_prob``, or
-  ``[live] pir_hit_prob``'s).
+  weak sensors' table (the symmetric sensor of :data:`WEAK_HIT_PROB`, or ``[live]
+  pir_hit_prob``'s).
 """
 
 from __future__ import annotations
@@ -33,12 +33,19 @@ from greenloc.observations import NO_LABEL
 
 FloatArray = NDArray[np.float64]
 
-PATH_LOSS_EXPONENT = 2.0
-"""``n`` of the log-distance path loss (free space; indoor figures are 1.6 to 3.3)."""
-SPREAD_DB = 8.0
+PATH_LOSS_EXPONENT = 3.0
+"""``n`` of the log-distance path loss (indoor figures are 1.6 to 3.5)."""
+SPREAD_DB = 3.0
 """Standard deviation of a window's mean RSS about the path loss, dB."""
-STAY_SECONDS = 60.0
+STAY_SECONDS = 20.0
 """Expected stay at one location, seconds."""
+WEAK_HIT_PROB = 0.95
+"""The weak sensors' hit probability of the prior's table (``[live] pir_hit_prob``
+overrides it). The four figures are the best of those ``benchmarks/bench_prior.py``
+measures (``docs/live.md``): on SPHERE 88.1 % of the labelled windows right, against
+88.2 % for the last room a camera or a motion sensor reported; on the example, whose
+APs have positions, 67.6 % against 47.1 %, and 50.1 % for the room nearest the
+loudest AP."""
 
 ORACLE, PRIOR = "oracle", "prior"
 """Where an estimate comes from (the location message's ``source``)."""
