@@ -316,13 +316,13 @@ def test_a_silent_device_goes_away_then_is_removed() -> None:
 
 def test_a_stray_reading_creates_no_entity() -> None:
     cfg = live_config(synth.deployment())
-    assert (cfg.announce_nodes, cfg.announce_seconds) == (2, 5.0)
+    assert (cfg.announce_nodes, cfg.announce_readings, cfg.announce_seconds) == (2, 3, 5.0)
     sent, lines = _Sent(), []
     presence = _presence(cfg, sent, lines)
     presence.hear("stray", 0, 0.0)
     assert presence.update("stray", 1.0)  # home (its track asks), but not shown
-    presence.hear("stray", 0, 2.0)  # the same access point again: still one
-    presence.hear("stray", 1, 10.0)  # another one, but 10 s after the first
+    presence.hear("stray", 0, 2.0)  # the same access point again: two readings, one AP
+    presence.hear("stray", 1, 10.0)  # another one, but 8 s after the last
     for t in (3.0, 11.0, 40.0, cfg.forget_seconds + 20.0):
         presence.update("stray", t)
     assert not sent and not presence.shown("stray")
@@ -332,6 +332,17 @@ def test_a_stray_reading_creates_no_entity() -> None:
     presence.update("old", 0.0)
     presence.update("old", cfg.forget_seconds)
     assert len(_configs(sent)) == 6 and "greenloc/old/presence" in {t for t, *_ in sent}
+
+
+def test_three_readings_of_one_access_point_announce_a_device() -> None:
+    cfg = live_config(synth.deployment())
+    sent, lines = _Sent(), []
+    presence = _presence(cfg, sent, lines)
+    for t in (0.0, 1.0, 4.5):  # a wearable that only the study's node hears
+        assert not presence.shown("d")
+        presence.hear("d", 3, t)
+        presence.update("d", t + 0.5)
+    assert presence.shown("d") and len(_configs(sent)) == 6
 
 
 def test_one_access_point_is_enough_where_the_home_has_one() -> None:

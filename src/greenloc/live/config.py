@@ -140,7 +140,10 @@ class LiveConfig:
     announce_nodes : int
         A device is announced to Home Assistant (discovery, presence) once readings of it
         came from this many access points (at most the deployment's) within
-        ``announce_seconds``: one stray reading creates no entity.
+        ``announce_seconds``, or ``announce_readings`` readings in all: one stray
+        reading creates no entity.
+    announce_readings : int
+        See ``announce_nodes``.
     announce_seconds : float
         See ``announce_nodes``.
     teach_seconds : float
@@ -184,6 +187,7 @@ class LiveConfig:
     away_seconds: float = 30.0
     forget_seconds: float = 3600.0
     announce_nodes: int = 2
+    announce_readings: int = 3
     announce_seconds: float = 5.0
     teach_seconds: float = 10.0
     teach_per_minute: int = 6
@@ -247,7 +251,7 @@ def _name_map(key: str, value: object, known: tuple[str, ...], what: str,
 _DAY_S = 86_400.0
 NUMBER_RANGES: dict[str, tuple[float, float]] = {
     "max_devices": (1, 10_000), "confirm_tries": (1, 100), "teach_per_minute": (1, 600),
-    "announce_nodes": (1, 1_000), "lag_windows": (0, 600),
+    "announce_nodes": (1, 1_000), "announce_readings": (1, 100_000), "lag_windows": (0, 600),
     "confirm_seconds": (0.1, 3_600.0), "stats_seconds": (0.1, _DAY_S),
     "door_hold_seconds": (0.001, 3_600.0), "teach_seconds": (0.001, _DAY_S),
     "announce_seconds": (0.001, 3_600.0), "max_clock_jump_seconds": (0.001, 30 * _DAY_S),
@@ -323,7 +327,7 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
             raise GreenlocError(f"{where}: devices must be a list of device ids or patterns")
         values["devices"] = tuple(check_device_pattern(d) for d in devices)
     for key in ("max_devices", "confirm_tries", "teach_per_minute", "announce_nodes",
-                "lag_windows"):
+                "announce_readings", "lag_windows"):
         if key in table:
             values[key] = int(_number(key, table[key], where, integer=True))
     if "pir_hit_prob" in table:

@@ -254,11 +254,12 @@ HOME, AWAY, GONE = "home", "not_home", "gone"
 class Presence:
     """Each device's presence, from the time it was last heard (an RSS reading):
     announced (discovery, then ``home``) once it has shown enough evidence (readings from
-    ``[live] announce_nodes`` access points within ``announce_seconds``: a stray reading
-    creates nothing), ``not_home`` after ``[live] away_seconds`` of silence (its
-    estimates are no longer published, so the sensor expires, and the tracker says
-    ``not_home``), and gone after ``[live] forget_seconds``: its Home Assistant entities
-    and retained messages are removed. Evidence again brings it back (discovery again).
+    ``[live] announce_nodes`` access points, or ``announce_readings`` readings in all,
+    within ``announce_seconds``: a stray reading creates nothing), ``not_home`` after
+    ``[live] away_seconds`` of silence (its estimates are no longer published, so the
+    sensor expires, and the tracker says ``not_home``), and gone after ``[live]
+    forget_seconds``: its Home Assistant entities and retained messages are removed.
+    Evidence again brings it back (discovery again).
 
     Parameters
     ----------
@@ -282,6 +283,7 @@ class Presence:
         self.away_s = config.away_seconds
         self.forget_s = config.forget_seconds
         self.announce_aps = max(1, min(config.announce_nodes, n_aps))
+        self.announce_readings = config.announce_readings
         self.announce_s = config.announce_seconds
         self.discovery = discovery
         self.estimates = estimates
@@ -307,7 +309,8 @@ class Presence:
         recent.append((t_s, ap))
         while recent[0][0] <= t_s - self.announce_s:
             recent.popleft()
-        if len({a for _, a in recent}) >= self.announce_aps:
+        if len(recent) >= self.announce_readings or \
+                len({a for _, a in recent}) >= self.announce_aps:
             self.evident.add(device)
             del self._recent[device]
 
