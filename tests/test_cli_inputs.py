@@ -1296,3 +1296,38 @@ def test_validate_refuses_a_scenario_name_that_would_run_another_protocol(
     _exact(_invoke("validate", "--sphere", str(sphere), "--out", str(out), "--runs", "1",
                    "--no-progress", *args), line)
     assert not out.exists()
+
+
+# ---------------------------------------------------------- issue 25: run and [live]
+
+
+def test_run_refuses_a_misspelt_live_key(house: tuple[Path, Path], tmp_path: Path) -> None:
+    home, model = house
+    dep = home / "deployment.toml"
+    dep.write_text(dep.read_text().replace("[live]\n", "[live]\nexclud = [\"camera:cell5\"]\n",
+                                           1))
+    out = tmp_path / "out"
+    line = _refused(_run_model(home, model, out))
+    assert line.startswith(f"greenloc: error: {dep}: [live]: unknown key(s) exclud; valid "
+                           "keys: "), line
+    assert not out.exists()
+
+
+def test_run_books_an_excluded_camera_always_on_as_serve_does(house: tuple[Path, Path],
+                                                              tmp_path: Path) -> None:
+    from greenloc.datasets import read_deployment
+
+    home, model = house
+    dep = home / "deployment.toml"
+    assert _run_model(home, model, tmp_path / "switched").exit_code == 0
+    dep.write_text(dep.read_text().replace("[live]\n", "[live]\nexclude = [\"camera:cell5\"]\n",
+                                           1))
+    assert _run_model(home, model, tmp_path / "kept").exit_code == 0
+    switched = json.loads((tmp_path / "switched" / "summary.json").read_text())
+    kept = json.loads((tmp_path / "kept" / "summary.json").read_text())
+    # every other oracle of the example is never switched (PIRs): now all are on throughout
+    assert {o.actuator_type for o in read_deployment(home).oracles
+            if o.name != "camera:cell5"} == {"never"}
+    assert switched["energy_j"] < switched["energy_always_on_j"]
+    assert kept["energy_j"] == pytest.approx(kept["energy_always_on_j"])
+    assert kept["energy_j"] > switched["energy_j"]

@@ -562,7 +562,9 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
     exist), OUT/summary.json and .md (with the corrected windows), and
     OUT/config.toml.
     """
+    from greenloc.datasets import read_deployment
     from greenloc.experiments.run import run_command
+    from greenloc.live.config import live_config
     from greenloc.localiser.bootstrap import MAX_SECONDS, BootstrapRule
 
     rule = None if bootstrap_windows is None else BootstrapRule(
@@ -578,10 +580,13 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
                              *(() if model_dir is None else [("model folder (--model)",
                                                               model_dir)])],
                        [("deployment's folder", _folder_of(deployment_file))])
+    # [live] checked as serve checks it; its excluded cameras stay on, as in serve
+    excluded = live_config(read_deployment(deployment_file), deployment_file).exclude
     start = time.perf_counter()
     result = run_command(deployment_file, stream_dirs, out, train_dirs=train_dirs,
                          model_dir=model_dir, policy=policy, bootstrap=rule,
-                         overrides=_method_overrides(options), progress=not no_progress)
+                         overrides=_method_overrides(options), progress=not no_progress,
+                         always_on=excluded)
     s = result.summary
     click.echo(f"run: {s['windows']} windows in {s['plays']} plays "
                f"({time.perf_counter() - start:.1f} s); oracles on {s['oracle_share']:.0%} of "

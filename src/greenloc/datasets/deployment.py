@@ -16,7 +16,7 @@ import os
 import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import InitVar, dataclass, field
+from dataclasses import InitVar, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -566,6 +566,17 @@ class Deployment:
         """``(name, kind, covers)`` of each oracle, in file order: what a model folder
         records of them (``greenloc.localiser.load_model_folder``'s ``oracles``)."""
         return [(o.name, o.kind, tuple(o.covers)) for o in self.oracles]
+
+    def never_switching(self, names: Sequence[str]) -> Deployment:
+        """The deployment with the oracles ``names`` never switched (actuator ``never``:
+        on all the time, their energy booked so), as the live service keeps those of
+        ``[live] exclude``."""
+        unknown = sorted(set(names) - {o.name for o in self.oracles})
+        if unknown:
+            raise GreenlocError(f"deployment {self.name!r} has no oracle(s) "
+                                f"{', '.join(unknown)} to keep on")
+        return replace(self, oracles=tuple(replace(o, actuator=Actuator("never"))
+                                           if o.name in names else o for o in self.oracles))
 
     @property
     def hard_oracles(self) -> tuple[Oracle, ...]:

@@ -408,15 +408,18 @@ def run_command(deployment_file: str | Path, stream_dirs: Sequence[str | Path],
                 out_dir: str | Path, *, train_dirs: Sequence[str | Path] = (),
                 model_dir: str | Path | None = None, policy: str | None = None,
                 overrides: Mapping[str, Any] | None = None, progress: bool = True,
-                bootstrap: BootstrapRule | None = None) -> RunResult:
+                bootstrap: BootstrapRule | None = None,
+                always_on: Sequence[str] = ()) -> RunResult:
     """``greenloc run``: fit (``train_dirs``), load (``model_dir``) or bootstrap
     (``bootstrap``: :func:`bootstrap_stream`) the model, run the stream (after the
     bootstrap's plays), write ``windows.csv``, ``plays.csv``, ``summary.json``,
-    ``summary.md`` and the ``config.toml`` used into ``out_dir``."""
+    ``summary.md`` and the ``config.toml`` used into ``out_dir``. The oracles
+    ``always_on`` are never switched (the live service's ``[live] exclude``): their
+    energy is booked always on."""
     if (bool(train_dirs) + (model_dir is not None) + (bootstrap is not None)) != 1:
         raise GreenlocError("give one of --train recordings, --model (a folder written by "
                             "greenloc fit) or --bootstrap, not both")
-    deployment = read_deployment(deployment_file)
+    deployment = read_deployment(deployment_file).never_switching(always_on)
     settings = deployment_settings(deployment, deployment_file,
                                    {**dict(overrides or {}), "policy": policy})
     streams = read_recordings(deployment, stream_dirs, labelled=False,
