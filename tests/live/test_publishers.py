@@ -120,6 +120,14 @@ def test_home_assistant_ids() -> None:
     assert ha_key("irk:0a") != ha_key("irk_0a") and ha_key("irk:0a").startswith("irk_0a_")
 
 
+@settings(max_examples=300, deadline=None)
+@given(st.text(max_size=40))
+def test_any_device_id_gives_valid_home_assistant_ids(device: str) -> None:
+    assert HA_ENTITY_ID.match(f"sensor.greenloc_{ha_id(device)}_messages_accepted")
+    assert HA_TOPIC_ID.match(ha_key(device))
+    assert ha_key(device) == device or ha_key(device).startswith(ha_id(device) + "_")
+
+
 def test_one_device_in_two_homes_is_two_home_assistant_devices() -> None:
     sent = _Sent()
     for name in ("flat", "cottage"):

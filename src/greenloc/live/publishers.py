@@ -118,7 +118,8 @@ def ha_id(text: str) -> str:
 
 def ha_key(text: str) -> str:
     """:func:`ha_id`, with a short hash of ``text`` when the id differs from it: two
-    texts never share a key (``irk:0a1b`` and ``irk_0a1b`` do share an id)."""
+    texts share a key only by a hash collision (``irk:0a1b`` and ``irk_0a1b`` do share
+    an id)."""
     slug = ha_id(text)
     return slug if slug == text else f"{slug}_{_digest(text)}"
 
