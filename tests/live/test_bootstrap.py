@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import threading
 import time
 import tomllib
 from pathlib import Path
@@ -196,6 +197,39 @@ def test_a_crash_mid_bootstrap_resumes_it(plain_home: dict[str, Path],
     assert list(loop.engine.tracks) == [synth.DEVICE]
     loop.run(loop.events[cut:])
     loop.engine.close()
+    assert_same_as_run(state, booted_run)
+
+
+def test_a_crash_while_the_first_model_is_fitted(plain_home: dict[str, Path],
+                                                booted_run: RunResult, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """Killed after the rule ended the bootstrap (play 8), before the hand-over: the
+    restart fits again from the checkpoint and the model still takes play 9."""
+    fit = bootstrap_module.fit_sequences
+    release = threading.Event()
+
+    def held_fit(*args: Any, **kwargs: Any) -> Any:
+        release.wait(30)
+        return fit(*args, **kwargs)
+
+    monkeypatch.setattr(bootstrap_module, "fit_sequences", held_fit)
+    state = tmp_path / "state"
+    loop = _BootLoop(plain_home, state)
+    cut = next(i for i, e in enumerate(loop.events) if e.t >= 1000.0 + 30.0 * 9 + 12.0)
+    loop.run(loop.events[:cut])
+    assert loop.engine.bootstrap is not None and loop.engine.bootstrap.fitting is not None
+    loop.engine.writer.flush()  # the process dies mid-fit
+    loop.engine.state.release()
+    assert _bootstrap_doc(state)["plays"] == 9 and not _bootstrap_doc(state)["done"]
+    monkeypatch.setattr(bootstrap_module, "fit_sequences", fit)
+    release.set()
+    loop.engine = loop.make(state, (synth.DEVICE,))
+    boot = loop.engine.bootstrap
+    assert boot is not None and boot.fit_play == 8  # fitted again (and maybe handed over
+    # already, as the journal's windows of play 9 were replayed)
+    loop.run(loop.events[cut:])
+    loop.engine.close()
+    assert boot.done
     assert_same_as_run(state, booted_run)
 
 
