@@ -334,7 +334,9 @@ def test_serve_refuses_a_state_folder_in_its_inputs_before_connecting(
 def test_serve_refuses_a_bootstrap_state_folder_before_connecting_or_locking(
         home: dict[str, Path], tmp_path: Path) -> None:
     state = tmp_path / "state"
-    meta = {"format": "greenloc-bootstrap", "version": 1, "done": False}
+    meta = {"format": "greenloc-bootstrap", "version": 1, "done": False, "plays": 2,
+            "seconds": 60.0, "energy_j": 12.5, "next_play": {synth.DEVICE: 2},
+            "devices": [synth.DEVICE], "min_windows": 120, "max_seconds": 86400.0}
     path = _bootstrap_file(state, meta)
     before = _snapshot(state)
     _one_line(_serve(home, _nowhere(), state, tmp_path), "a bootstrap is in progress there",
@@ -349,7 +351,12 @@ def test_serve_refuses_a_bootstrap_state_folder_before_connecting_or_locking(
                      "model folder", "is missing")
     assert str(path) in line and _snapshot(state) == before
     # a meta that is not an object (a JSON list), or lacks done: one line naming the file
-    for damaged in ([1, 2], {"format": "greenloc-bootstrap"}, {"done": "no"}):
+    for damaged in ([1, 2], {"format": "greenloc-bootstrap"}, {"done": "no"},
+                    {**meta, "format": "other"}, {**meta, "plays": True},
+                    {k: v for k, v in meta.items() if k != "devices"},
+                    {**meta, "next_play": {synth.DEVICE: "2"}}, {**meta, "devices": [3]},
+                    {**meta, "seconds": "60"}, {**meta, "seconds": float("nan")},
+                    {**meta, "energy_j": float("inf")}):
         _bootstrap_file(state, damaged)
         before = _snapshot(state)
         line = _one_line(CliRunner().invoke(main, bare), "not a bootstrap checkpoint",

@@ -94,10 +94,27 @@ def _read_meta(path: Path) -> dict[str, Any]:
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise GreenlocError(f"{path}: unreadable bootstrap checkpoint ({exc}); the state "
                             "folder is damaged") from None
-    if not isinstance(meta, dict) or not isinstance(meta.get("done"), bool):
-        raise GreenlocError(f"{path}: not a bootstrap checkpoint (its meta is not an object "
-                            "with done); the state folder is damaged: use a new --state folder")
+    if not isinstance(meta, dict) or meta.get("format") != "greenloc-bootstrap":
+        wrong = ["format"]
+    else:
+        wrong = [k for k, kind in _META_KINDS.items() if not isinstance(meta.get(k), kind)
+                 or isinstance(meta.get(k), bool) != (kind is bool)
+                 or (isinstance(meta[k], float) and not np.isfinite(meta[k]))]
+        if not wrong and not (all(isinstance(d, str) for d in meta["devices"]) and all(
+                isinstance(p, int) and not isinstance(p, bool)
+                for p in meta["next_play"].values())):
+            wrong = ["devices", "next_play"]
+    if wrong:
+        raise GreenlocError(f"{path}: not a bootstrap checkpoint (its meta's "
+                            f"{', '.join(wrong)} missing or of the wrong type); the state "
+                            "folder is damaged: use a new --state folder")
     return meta
+
+
+_META_KINDS: dict[str, type | tuple[type, ...]] = {
+    "done": bool, "plays": int, "seconds": (int, float), "energy_j": (int, float),
+    "devices": list, "next_play": dict}
+"""The type of each entry of a bootstrap checkpoint's meta (a bool is no number)."""
 
 
 class BootstrapTrack(DeviceTrack):
@@ -432,8 +449,7 @@ class Bootstrap:
         except (OSError, ValueError, KeyError) as exc:
             raise GreenlocError(f"{self.path}: unreadable bootstrap checkpoint ({exc}); the "
                                 "state folder is damaged") from None
-        if meta.get("format") != "greenloc-bootstrap" or counts.shape != (
-                self.deployment.n_locations,):
+        if counts.shape != (self.deployment.n_locations,):
             raise GreenlocError(f"{self.path}: not a bootstrap of this deployment; use a new "
                                 "--state folder")
         ev = self.evidence
