@@ -1331,3 +1331,26 @@ def test_run_books_an_excluded_camera_always_on_as_serve_does(house: tuple[Path,
     assert switched["energy_j"] < switched["energy_always_on_j"]
     assert kept["energy_j"] == pytest.approx(kept["energy_always_on_j"])
     assert kept["energy_j"] > switched["energy_j"]
+
+
+# ------------------------------------------------------------ issue 25: bounded work
+
+
+def test_em_iterations_are_bounded_in_method_and_in_the_state_file(
+        house: tuple[Path, Path], tmp_path: Path) -> None:
+    home, model = house
+    dep = home / "deployment.toml"
+    plain = dep.read_text()
+    dep.write_text(plain + "\n[method]\nem_iterations = 1000000000\n")
+    out = tmp_path / "out"
+    start = time.monotonic()
+    _exact(_invoke("run", "--deployment", str(dep), "--train", str(home / "train-1"),
+                   "--stream", str(home / "stream"), "--out", str(out), "--no-progress"),
+           f"{dep}: [method]: em_iterations must be an integer >= 1 and <= 100, got 1000000000")
+    dep.write_text(plain)
+    _edit_state(model, lambda a, m: m["method"]["options"].update(em_iterations=10**9))
+    _exact(_run_model(home, model, out),
+           f"{model / 'localiser.npz'}: em_iterations must be an integer >= 1 and <= 100, got "
+           "1000000000")
+    assert time.monotonic() - start < QUICK
+    assert not out.exists()

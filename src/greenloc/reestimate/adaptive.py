@@ -113,6 +113,8 @@ FORGET = 0.97
 """Default of ``forget``: each play scales what was learned before by 0.97, so that what
 is learned on one day fades over the next days' plays."""
 
+MAX_EM_ITERATIONS = 100
+"""Most E-steps per play: the work of a play stays bounded (the default takes 2)."""
 _STAT_KEYS = ("mass", "sum", "sumsq", "moves")
 _REF_KEYS = ("ref_startprob", "ref_transmat", "ref_means", "ref_stds", "ref_options")
 _STATE_KEYS = frozenset(_STAT_KEYS + _REF_KEYS)
@@ -165,7 +167,8 @@ class AdaptiveUpdate:
         Scale of the weak sensors' log-likelihoods in the E-step; 0 learns from
         the camera windows alone.
     em_iterations : int, default 2
-        E-steps per play (each with the model of the previous one).
+        E-steps per play (each with the model of the previous one), at most
+        :data:`MAX_EM_ITERATIONS`.
     offset_prior : float or None, default None
         Readings (at the AP's typical precision) the zero offset of an AP is worth;
         None: no per-AP offset.
@@ -249,9 +252,10 @@ class AdaptiveUpdate:
             raise GreenlocError(f"gate_forget must be in [0, 1], got {self.gate_forget!r}")
         if not isinstance(self.new_ap_rooms, int) or self.new_ap_rooms < 1:
             raise GreenlocError(f"new_ap_rooms must be an integer >= 1, got {self.new_ap_rooms!r}")
-        if not isinstance(self.em_iterations, int) or self.em_iterations < 1:
-            raise GreenlocError(
-                f"em_iterations must be an integer >= 1, got {self.em_iterations!r}")
+        if not isinstance(self.em_iterations, int) or \
+                not 1 <= self.em_iterations <= MAX_EM_ITERATIONS:
+            raise GreenlocError(f"em_iterations must be an integer >= 1 and <= "
+                                f"{MAX_EM_ITERATIONS}, got {self.em_iterations!r}")
         if self.reference is not None:
             self.reference = self.reference.copy()
 
