@@ -217,3 +217,15 @@ def test_a_camera_event_a_little_ahead_is_taken() -> None:
     parsed = _inbox("wall").parse("frigate/events", _event("end", 99_000.0, 100_030.0),
                                   100_000.0)
     assert parsed is not None and parsed[1].end_s == 100_030.0  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("payload", [b"not json", b"[1, 2]", NESTED, b'{"end_s": "30"}',
+                                     b'{"end_s": true}', b'{"end_s": NaN}',
+                                     b'{"end_s": ' + HUGE + b"}", b"\xff\xfe", b'{"x": 1}'])
+def test_a_replay_takes_no_garbage_for_a_play_record(payload: bytes) -> None:
+    """Anyone may publish on <base>/<device>/play: the replay's network thread must not
+    die of it, nor take it for a play's end."""
+    from greenloc.live.replay import play_end
+
+    assert play_end(payload) is None
+    assert play_end(b'{"end_s": 1030, "play": 1}') == 1030.0

@@ -54,6 +54,7 @@ from greenloc.live.config import (
     pir_names,
     zone_oracles,
 )
+from greenloc.live.messages import finite_number
 from greenloc.live.mqtt import (
     CONNECT_TIMEOUT_S,
     Broker,
@@ -231,6 +232,17 @@ class SwitchPlayer:
         return switch.state_topic, switch.state_payload(on)
 
 
+def play_end(payload: bytes) -> float | None:
+    """The ``end_s`` of a play record on ``<base>/<device>/play``; None for a payload
+    that is no record (anyone may publish there: not JSON, nested too deep, no finite
+    ``end_s``)."""
+    try:
+        doc = json.loads(payload)
+    except (ValueError, RecursionError):
+        return None
+    return finite_number(doc.get("end_s")) if isinstance(doc, dict) else None
+
+
 def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print) -> dict[str, Any]:
     """Publish the recording; the counts of what was sent."""
     lo, hi = SPEED_RANGE
@@ -265,9 +277,9 @@ def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print)
             if m.topic == play_topic:
                 if m.retain and shared.connections < 2:
                     return  # a record of an earlier run, not of this replay's plays
-                end = json.loads(m.payload).get("end_s")
-                if isinstance(end, int | float):
-                    shared.play_ends.append(float(end))
+                end = play_end(m.payload)
+                if end is not None:
+                    shared.play_ends.append(end)
             elif m.topic == status_topic:
                 shared.online = m.payload == b"online"
                 shared.status = m.payload.decode("utf-8", "replace")
