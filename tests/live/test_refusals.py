@@ -229,3 +229,18 @@ def test_a_replay_takes_no_garbage_for_a_play_record(payload: bytes) -> None:
 
     assert play_end(payload) is None
     assert play_end(b'{"end_s": 1030, "play": 1}') == 1030.0
+
+
+def test_corrections_of_invented_devices_do_not_grow_the_flood_memory() -> None:
+    from greenloc.live.adapters import teach
+
+    dep = synth.deployment()
+    adapter = teach.Teach(live_config(dep), dep, "wall", DeviceFilter(("*",)))
+    cap = teach.MAX_FLOOD_DEVICES
+    for i in range(cap):
+        adapter.parse({"device": f"x{i}"}, b"kitchen", 1000.0)
+    with pytest.raises(Reject) as info:  # 10 000 devices within 60 s: a flood
+        adapter.parse({"device": "one-more"}, b"kitchen", 1001.0)
+    assert info.value.reason == "teach_flood"
+    adapter.parse({"device": "later"}, b"kitchen", 1061.0)  # the quiet ones forgotten
+    assert len(adapter._recent) == 1

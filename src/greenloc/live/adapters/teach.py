@@ -54,7 +54,8 @@ REASONS: dict[str, str] = {
     "teach_future": "a correction's span ends or starts after the message's time",
     "teach_reversed": "a correction's span does not start before it ends",
     "teach_too_long": "a correction's span is longer than a day",
-    "teach_flood": "more corrections of one device than teach_per_minute in 60 s",
+    "teach_flood": "more corrections of one device than teach_per_minute in 60 s (or of "
+                   "more than 10000 devices)",
     "teach_unknown_device": "a correction of a device the service does not track (yet)",
     "teach_applied": "a correction's span ends before the device's plays still to learn",
 }
@@ -65,6 +66,9 @@ MAX_SPAN_S = 86_400.0
 start of 0)."""
 FLOOD_WINDOW_S = 60.0
 """The stretch of the messages' clock ``[live] teach_per_minute`` counts over."""
+MAX_FLOOD_DEVICES = 10_000
+"""Most devices whose recent corrections are remembered (``--device '*'``: a sender
+inventing ids cannot grow it without bound); beyond, the quiet ones are forgotten."""
 
 
 class Teach:
@@ -150,6 +154,12 @@ class Teach:
 
     def _flood(self, correction: Correction) -> None:
         """Refuse a correction beyond ``teach_per_minute`` in the last 60 s of the device."""
+        if correction.device not in self._recent and len(self._recent) >= MAX_FLOOD_DEVICES:
+            self._recent = {d: q for d, q in self._recent.items()
+                            if q and q[-1] > correction.t - FLOOD_WINDOW_S}
+            if len(self._recent) >= MAX_FLOOD_DEVICES:
+                raise Reject("teach_flood", f"corrections of {len(self._recent)} devices in "
+                             f"the last {FLOOD_WINDOW_S:g} s", correction.device)
         recent = self._recent.setdefault(correction.device, deque())
         while recent and recent[0] <= correction.t - FLOOD_WINDOW_S:
             recent.popleft()
