@@ -138,14 +138,15 @@ def test_plots_never_use_pyplot() -> None:
 
 
 def test_live_computes_no_emission_and_runs_no_experiment() -> None:
-    """The service filters with the engine's ForwardFilter and steps with the
-    controller's sensing_step: no Gaussian density or forward recursion of its own."""
+    """The service estimates online with the engine's FixedLagSmoother (the filter at lag
+    0) and steps with the controller's sensing_step: no Gaussian density or forward
+    recursion of its own."""
     for source in (ROOT / "live").rglob("*.py"):
         text = source.read_text(encoding="utf-8")
         for module, name in _imports(source):
             assert not module.startswith(("greenloc.experiments", "greenloc.envs")), source
             if module.startswith("greenloc.hmm"):
-                assert module == "greenloc.hmm" and name in ("ForwardFilter", "GaussianHMM"), \
+                assert module == "greenloc.hmm" and name in ("FixedLagSmoother", "GaussianHMM"), \
                     (source, module, name)
         for maths in ("math.pi", "np.pi", "transmat_", "means_", "stds_"):
             assert maths not in text, (source, maths)

@@ -192,6 +192,8 @@ class Observer:
     retained: dict[str, bool] = field(default_factory=dict)
     arrived: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
     """Topic -> the monotonic time each of its messages arrived."""
+    order: list[tuple[str, bytes]] = field(default_factory=list)
+    """Every message as it arrived."""
     lock: threading.Condition = field(default_factory=threading.Condition)
 
     def wait(self, what: Callable[[], bool], timeout: float, why: str) -> None:
@@ -226,6 +228,7 @@ def observe() -> Iterator[Callable[[Broker], Observer]]:
             with obs.lock:
                 obs.messages[m.topic].append(bytes(m.payload))
                 obs.arrived[m.topic].append(time.monotonic())
+                obs.order.append((m.topic, bytes(m.payload)))
                 obs.retained[m.topic] = bool(m.retain)
                 obs.lock.notify_all()
 

@@ -4,16 +4,25 @@ plays a stopped service missed are one gap, never processed, no switch toggled f
 
 from __future__ import annotations
 
+import json
+import time
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pandas as pd
 import pytest
 
+from greenloc.datasets.folder import Intervals, read_tables, write_recording
 from greenloc.errors import GreenlocError
 from greenloc.live.service import read_setup
 from tests.live import synth
-from tests.live.conftest import with_live
+from tests.live.conftest import greenloc, replay_args, stop, with_live
+from tests.live.test_broker import N_PLAYS, plays_csv, start_serve, wait_rows
 from tests.live.test_engine import _Loop, _plays
+from tests.live.test_teach import T0
 
 SILENCE_S = 300.0
 
@@ -135,3 +144,108 @@ def test_read_setup_refuses_a_safe_when_away_that_is_not_a_boolean(
     bad = with_live(home, tmp_path, safe_when_away="yes")
     with pytest.raises(GreenlocError, match=r"\[live\]: safe_when_away must be true or false"):
         read_setup(bad["deployment"], bad["model"])
+
+
+# ------------------------------------------------------------------ through mosquitto
+
+
+def _write_part(home: dict[str, Path], folder: Path, keep: Callable[[np.ndarray], np.ndarray],
+                start_s: float | None = None, end_s: float | None = None) -> dict[str, Path]:
+    """``home`` with its test recording cut to the packets and intervals ``keep`` passes
+    (by time), spanning ``start_s`` to ``end_s`` where given, written to ``folder``."""
+    tables = read_tables(home["recording"])
+    rows = keep(tables.rss.t_s)
+    rss = replace(tables.rss, t_s=tables.rss.t_s[rows], rss_dbm=tables.rss.rss_dbm[rows],
+                  origin=None)
+
+    def cut(iv: Intervals | None) -> Intervals | None:
+        if iv is None:
+            return None
+        k = keep(iv.start_s) & keep(iv.end_s)
+        return replace(iv, start_s=iv.start_s[k], end_s=iv.end_s[k], location=iv.location[k],
+                       sensor=None if iv.sensor is None else iv.sensor[k], origin=None)
+
+    part = replace(tables, rss=rss, oracles=cut(tables.oracles), labels=cut(tables.labels),
+                   corrections=cut(tables.corrections))
+    if start_s is not None or end_s is not None:
+        part = replace(part, start_s=start_s, end_s=end_s)
+    write_recording(part, folder)
+    return {**home, "recording": folder}
+
+
+def _commands(order: list[tuple[str, bytes]], camera: str) -> list[bytes]:
+    return [p for t, p in order if t == f"frigate/{camera}/detect/set"]
+
+
+def test_a_silence_replayed_through_mosquitto_puts_the_cameras_in_their_safe_state(
+        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path) -> None:
+    silence = T0 + 4 * synth.PLAY_S + 7.0
+    silent = _write_part(home, tmp_path / "silent",
+                         lambda t: ~((t >= silence) & (t < silence + SILENCE_S)))
+    broker = make_broker()
+    observer = observe(broker)
+    state, log = tmp_path / "state", tmp_path / "serve.log"
+    serve = start_serve(silent, broker, state, tmp_path, observer, log, "--clock", "payload")
+    rlog = tmp_path / "replay.log"
+    rep = greenloc(*replay_args(silent, broker, tmp_path, "--speed", "200"), log=rlog)
+    assert rep.wait(120) == 0, rlog.read_text()
+    plays = plays_csv(state)
+    wait_rows(plays, N_PLAYS, 30, log)
+    assert stop(serve, log) == 0, log.read_text()
+    observer.wait_offline()
+    # at each play record from the one that holds silence + one play to the silence's
+    # end, every camera's last command is its safe state (on)
+    checked = 0
+    for i, (topic, payload) in enumerate(observer.order):
+        if not topic.endswith("/play"):
+            continue
+        record = json.loads(payload)
+        if record["end_s"] > silence + synth.PLAY_S and \
+                record["start_s"] < silence + SILENCE_S - synth.PLAY_S:
+            checked += 1
+            for camera in synth.CAMERAS:
+                assert _commands(observer.order[:i], camera)[-1:] == [b"ON"], (camera, record)
+    assert checked >= int(SILENCE_S // synth.PLAY_S) - 2
+    rows = pd.read_csv(plays)
+    inside = (rows["start_s"] >= silence) & (rows["end_s"] <= silence + SILENCE_S)
+    assert inside.any() and (rows.loc[inside, "mode"] == "away").all()
+
+
+def test_a_restart_over_a_gap_through_mosquitto_toggles_no_switch(
+        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path) -> None:
+    t0 = T0
+    stop_s = t0 + 5 * synth.PLAY_S + 11.0
+    back_s = t0 + 14 * synth.PLAY_S  # a replay starts on a play of the service's grid
+    end_s = t0 + N_PLAYS * synth.PLAY_S
+    first = _write_part(home, tmp_path / "first", lambda t: t < stop_s, t0, stop_s)
+    second = _write_part(home, tmp_path / "second", lambda t: t >= back_s, back_s, end_s)
+    broker = make_broker()
+    observer = observe(broker)
+    state, log = tmp_path / "state", tmp_path / "serve.log"
+    serve = start_serve(first, broker, state, tmp_path, observer, log, "--clock", "payload")
+    rep = greenloc(*replay_args(first, broker, tmp_path, "--speed", "200"),
+                   log=tmp_path / "replay1.log")
+    assert rep.wait(120) == 0, (tmp_path / "replay1.log").read_text()
+    time.sleep(1.0)
+    assert stop(serve, log) == 0, log.read_text()  # its cameras to their safe state
+    observer.wait_offline()
+    rows_before = len(pd.read_csv(plays_csv(state)))
+    mark = len(observer.order)
+    serve = start_serve(second, broker, state, tmp_path, observer, log, "--clock", "payload")
+    rep = greenloc(*replay_args(second, broker, tmp_path, "--speed", "200"),
+                   log=tmp_path / "replay2.log")
+    assert rep.wait(120) == 0, (tmp_path / "replay2.log").read_text()
+    time.sleep(1.0)
+    assert stop(serve, log) == 0, log.read_text()
+    observer.wait_offline()
+    after = observer.order[mark:]
+    # until the wearable's first play after the gap is processed, the cameras were only
+    # ever asked for their safe state, where the stop had left them
+    first_record = next(i for i, (t, p) in enumerate(after)
+                        if t.endswith("/play") and json.loads(p)["mode"] in ("S1", "S2"))
+    for camera in synth.CAMERAS:
+        assert set(_commands(after[:first_record], camera)) <= {b"ON"}
+    new = pd.read_csv(plays_csv(state)).iloc[rows_before:]
+    assert list(new["mode"]).count("gap") == 1
+    gap = new[new["mode"] == "gap"].iloc[0]
+    assert gap["end_s"] - gap["start_s"] >= 7 * synth.PLAY_S

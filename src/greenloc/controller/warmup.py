@@ -1,4 +1,4 @@
-"""Compile before serving: the first play end must not stall the message loop.
+"""Compile before serving: the live service's first play end must not stall its loop.
 
 The HMM's kernels are compiled by numba on their first call (seconds to tens of
 seconds with an empty cache, a fraction of a second from a warm one). A service that
@@ -16,7 +16,8 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.controller import S1, S2, sensing_step
+from greenloc.controller.mdp import S1, S2
+from greenloc.controller.step import sensing_step
 from greenloc.localiser import AdaptiveLocaliser
 from greenloc.observations import NO_LABEL, weak_evidence
 

@@ -156,11 +156,8 @@ class Engine:
         self.tracking.resume(doc["origin_s"], resumed)
         self._replay_journal()
         self.presence.known.update(self.tracks)  # an earlier run may have announced them
-        if inbox.clock == "wall":  # a device not heard for away_seconds is away already
-            now_s = time.time()
-            for track in self.tracks.values():
-                heard = self.presence.heard.get(track.device, -math.inf)
-                track.away = track.away or now_s - heard >= config.away_seconds
+        for track in self.tracks.values():  # present again from its first reading
+            track.away = True
 
     @property
     def tracks(self) -> dict[str, DeviceTrack]:
