@@ -1354,3 +1354,15 @@ def test_em_iterations_are_bounded_in_method_and_in_the_state_file(
            "1000000000")
     assert time.monotonic() - start < QUICK
     assert not out.exists()
+
+
+def test_a_dask_cluster_that_cannot_run_the_study_leaves_no_folder(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    _exact(_invoke("simulate", "--out", str(out), *TINY[:-3], "--dask-scheduler",
+                   "tcp://127.0.0.1:1", "--workers", "2"),
+           "--workers sets the local worker processes; with --dask-scheduler the cluster's "
+           "workers run the tasks: give one of the two")
+    line = _refused(_invoke("simulate", "--out", str(out), *TINY[:-3], "--dask-scheduler",
+                            "tcp://127.0.0.1:1", "--no-progress"))
+    assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'" in line, line
+    assert not out.exists()  # neither config.toml nor identity.json begun

@@ -156,12 +156,17 @@ def _execution_options(fn: Any) -> Any:
 
 
 def _check_execution(workers: int | None, dask_scheduler: str | None) -> None:
-    """The execution options checked before anything is written."""
-    from greenloc.experiments.runner import check_address
+    """The execution options checked before anything is written (the Dask cluster
+    reached once: a study's folder is not begun for a cluster that cannot run it)."""
+    from greenloc.experiments.runner import check_scheduler
 
     _checked("workers", workers)
     if dask_scheduler is not None:
-        check_address(dask_scheduler)
+        if workers is not None:
+            raise GreenlocError("--workers sets the local worker processes; with "
+                                "--dask-scheduler the cluster's workers run the tasks: give "
+                                "one of the two")
+        check_scheduler(dask_scheduler)
 
 
 def _default(cls: type, key: str) -> str:

@@ -364,6 +364,15 @@ def check_address(address: str) -> None:
             f"scheme {', '.join(_SCHEMES)} (for example tcp://10.0.0.5:8786)")
 
 
+def check_scheduler(address: str) -> None:
+    """Refuse, before anything is written, a scheduler address that cannot be one, or
+    a cluster that cannot be reached or runs another greenloc version (a client is
+    connected once and closed)."""
+    check_address(address)
+    with _dask_client(address):
+        pass
+
+
 def _connect(address: str) -> Any:
     """A Dask client of the cluster at ``address``, or a clear error."""
     from distributed import Client
