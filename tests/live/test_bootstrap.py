@@ -150,6 +150,7 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert progress["energy_j"] == pytest.approx(booted["energy_j"] - FOUND_ON_J, rel=1e-12)
     assert progress["windows"] == booted["windows"]
     assert min(progress["windows"].values()) >= RULE.min_windows
+    assert progress["needs"] == {"kitchen": 10, "living": 10, "hall": 3, "bedroom": 3}
     # an estimate every window, during the bootstrap the oracles' or the prior's (marked
     # so); a record of each of its plays (the replay waits on them)
     estimates = [json.loads(p) for t, p in loop.published if t.endswith("/location")]

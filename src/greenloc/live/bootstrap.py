@@ -338,13 +338,17 @@ class Bootstrap:
         return [name for name, s in zip(self.deployment.locations, short, strict=True) if s]
 
     def progress(self) -> dict[str, Any]:
-        """What ``<base>/<device>/stats`` shows of it (``bootstrap``)."""
+        """What ``<base>/<device>/stats`` shows of it (``bootstrap``; ``needs``: the
+        windows each covered location needs, ``min_windows`` or ``weak_windows``)."""
         ev = self.evidence
         return {"done": self.done, "plays": ev.plays, "seconds": ev.seconds,
                 "oracle_seconds": ev.seconds, "energy_j": self.energy_j,
                 "min_windows": self.rule.min_windows, "weak_windows": self.rule.weak_windows,
                 "max_seconds": self.rule.max_seconds,
                 "windows": ev.windows(self.deployment.locations, self.covered),
+                "needs": {name: int(n) for name, n, c in zip(
+                    self.deployment.locations, self.rule.required(self.covered),
+                    self.covered, strict=True) if c},
                 "missing": [] if self.done else self.missing()}
 
     # ------------------------------------------------------------ the hand-over
