@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from greenloc.datasets.deployment import Actuator, write_deployment
 from greenloc.energy import deployment_energy_model, oracle_energy_j
@@ -382,3 +384,32 @@ def test_serve_and_replay_refuse_own_topics_before_connecting(home: dict[str, Pa
                                         "status topic (home/pir/status)"), result.output
         assert len(result.output.strip().splitlines()) == 1
         assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment.toml"]
+
+
+_LEVELS = st.sampled_from(["cmnd", "stat", "a", "b", "greenloc", "status", "frigate",
+                           "events", "home", "pir", "upstairs", "zigbee2mqtt"])
+_TOPICS = st.lists(_LEVELS, min_size=1, max_size=3).map("/".join)
+
+
+@settings(max_examples=150, deadline=None)
+@given(topics=st.lists(_TOPICS, min_size=4, max_size=4))
+def test_accepted_switches_never_share_or_take_a_topic(topics: list[str]) -> None:
+    """Whatever the plugs' topics: either refused in one line, or no topic is both a
+    command and a state, none is two switches', none meets a topic of the service."""
+    from greenloc.live.topics import filter_matches
+    kitchen, living = _plug(topics[0], topics[1]), _plug(topics[2], topics[3])
+    if topics[0] == topics[1] or topics[2] == topics[3]:
+        return  # one plug's own command = its state: the deployment's check refuses it
+    dep = synth.deployment(actuators={"camera:kitchen": kitchen, "camera:living": living})
+    config = live_config(dep)
+    try:
+        switches = build_switches(config, dep)
+    except GreenlocError as exc:
+        assert "\n" not in str(exc)
+        return
+    commands = [s.command_topic for s in switches]
+    states = [s.state_topic for s in switches]
+    assert not set(commands) & set(states)
+    assert len(set(states)) == len(states) and len(set(commands)) == len(commands)
+    for topic in commands + states:
+        assert not any(filter_matches(f, topic) for f, _ in service_topics(config, dep))
