@@ -1366,3 +1366,33 @@ def test_a_dask_cluster_that_cannot_run_the_study_leaves_no_folder(tmp_path: Pat
                             "tcp://127.0.0.1:1", "--no-progress"))
     assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'" in line, line
     assert not out.exists()  # neither config.toml nor identity.json begun
+
+
+@pytest.mark.parametrize(("case", "line"), [
+    ("npy", "{state}: not a localiser state file (an .npz archive, which greenloc fit "
+            "writes); fit the model again"),
+    ("weak", "{info}: [model] weak_table must be true or false, got 'yes'; fit the model "
+             "again"),
+    ("smoothing", "{info}: [settings] smoothing must be a number, got 'x'; fit the model "
+                  "again"),
+])
+def test_a_model_folder_with_a_wrong_kind_of_value_is_one_line(
+        house: tuple[Path, Path], tmp_path: Path, case: str, line: str) -> None:
+    import re
+
+    import numpy as np
+
+    home, model = house
+    state, info = model / "localiser.npz", model / "model.toml"
+    if case == "npy":
+        with state.open("wb") as fh:
+            np.save(fh, np.zeros(3))
+    elif case == "weak":
+        info.write_text(info.read_text().replace("weak_table = true", 'weak_table = "yes"', 1))
+    else:
+        head, settings = info.read_text().split("[settings]\n")
+        info.write_text(head + "[settings]\n" + re.sub(r"(?m)^smoothing = .*$",
+                                                       'smoothing = "x"', settings, count=1))
+    out = tmp_path / "out"
+    _exact(_run_model(home, model, out), line.format(state=state, info=info))
+    assert not out.exists()

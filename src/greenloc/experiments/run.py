@@ -59,7 +59,13 @@ from greenloc.localiser import (
     save_model_folder,
 )
 from greenloc.localiser.bootstrap import BootstrapEvidence, BootstrapRule, covered_locations
-from greenloc.localiser.folder import evidence_info, fit_info, oracles_info, timing_info
+from greenloc.localiser.folder import (
+    MODEL_INFO_FILE,
+    evidence_info,
+    fit_info,
+    oracles_info,
+    timing_info,
+)
 from greenloc.observations import NO_LABEL
 from greenloc.records import RUN, RUN_WINDOWS
 from greenloc.reestimate import UPDATE_METHODS, make_update_method
@@ -131,8 +137,20 @@ def load_model(model_dir: str | Path, deployment: Deployment, settings: Settings
                                ap_names=deployment.ap_names, coords_m=deployment.coords_m,
                                oracles=deployment.oracle_info,
                                timing=(timing.window_seconds, timing.play_seconds))
+    _check_fitted_settings(folder.info["settings"], Path(model_dir) / MODEL_INFO_FILE)
     return start_from(folder, settings, deployment.controller,
                       f"{deployment_file}: [controller]", model_dir)
+
+
+def _check_fitted_settings(fitted: Mapping[str, Any], where: Path) -> None:
+    """The fit settings ``model.toml`` records, each in its range (``config.toml``
+    copies them as what ran, and a deployment's key is compared with them)."""
+    for key, rule in FIT_RANGES.items():
+        if key in fitted:
+            try:
+                rule.check(key, fitted[key])
+            except GreenlocError as exc:
+                raise GreenlocError(f"{where}: [settings] {exc}; fit the model again") from None
 
 
 def _ran_doc(settings: Settings, model: ModelFolder | None) -> dict[str, Any]:

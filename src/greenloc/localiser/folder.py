@@ -21,6 +21,7 @@ what ran).
 from __future__ import annotations
 
 import tomllib
+import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -143,7 +144,11 @@ def load_model_folder(model_dir: str | Path, *, locations: Sequence[str],
         _check_oracles(base, info, oracles)
     if timing is not None:
         _check_timing(base, info, timing)
-    localiser = load_state(base / STATE_FILE).localiser
+    state = base / STATE_FILE
+    if state.is_file() and not zipfile.is_zipfile(state):
+        raise GreenlocError(f"{state}: not a localiser state file (an .npz archive, which "
+                            "greenloc fit writes); fit the model again")
+    localiser = load_state(state).localiser
     if localiser.n_states != len(locations) or localiser.model.n_aps != len(ap_names):
         raise GreenlocError(
             f"{base / STATE_FILE}: the model has {localiser.n_states} locations and "
@@ -249,7 +254,10 @@ def _with_fitted_floor(base: Path, info: dict[str, Any], localiser: AdaptiveLoca
 
 def _read_weak_table(base: Path, info: Mapping[str, Any], n_states: int) -> FloatArray | None:
     path = base / WEAK_TABLE_FILE
-    expected = info["model"].get("weak_table")
+    expected = info["model"].get("weak_table", False)
+    if not isinstance(expected, bool):
+        raise GreenlocError(f"{base / MODEL_INFO_FILE}: [model] weak_table must be true or "
+                            f"false, got {expected!r}; fit the model again")
     if not path.exists():
         if expected:
             raise GreenlocError(f"{path}: missing, although {MODEL_INFO_FILE} says the model "
