@@ -72,11 +72,21 @@ MOSQUITTO_DIRS = ("/etc/mosquitto", "/var/lib/mosquitto", "/run/mosquitto",
 """The folders the stock configuration and the snippet name, each moved under a temporary
 root by the tests (and nothing else changed but the listeners' ports)."""
 
-UNPRIVILEGED = ["--reuid=nobody", "--regid=nogroup", "--clear-groups",
-                "--inh-caps=+dac_read_search", "--ambient-caps=+dac_read_search"]
-"""setpriv's options for user nobody. The one capability lets it read (never write) the
-test's files and the Python it runs wherever CI keeps them (a checkout under /root,
-pytest's folders: both 0700); writing still needs the file system's permission."""
+CAP_DAC_READ_SEARCH = 2
+
+
+def unprivileged() -> list[str]:
+    """setpriv's options for user nobody. Where root holds CAP_DAC_READ_SEARCH, nobody is
+    given it: it lets nobody read (never write) the Python it runs and the test's files
+    wherever they are (a checkout under /root, pytest's folders: both 0700); writing
+    still needs the file system's permission. Elsewhere (a container without it) the
+    Python must be readable by all."""
+    options = ["--reuid=nobody", "--regid=nogroup", "--clear-groups"]
+    bounding = next(line for line in Path("/proc/self/status").read_text().splitlines()
+                    if line.startswith("CapBnd:"))
+    if int(bounding.split()[1], 16) >> CAP_DAC_READ_SEARCH & 1:
+        options += ["--inh-caps=+dac_read_search", "--ambient-caps=+dac_read_search"]
+    return options
 
 
 def stock_text() -> str:
@@ -288,7 +298,7 @@ def locked_down(site: Path, *args: str, **env: str) -> list[str]:
     greenloc imported from ``site``."""
     base = {"HOME": "/nonexistent", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(site),
             "LANG": "C.UTF-8", **env}
-    return [_binary("setpriv"), *UNPRIVILEGED, "env", "-i",
+    return [_binary("setpriv"), *unprivileged(), "env", "-i",
             *(f"{k}={v}" for k, v in base.items()), *args]
 
 
