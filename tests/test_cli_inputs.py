@@ -1396,3 +1396,29 @@ def test_a_model_folder_with_a_wrong_kind_of_value_is_one_line(
     out = tmp_path / "out"
     _exact(_run_model(home, model, out), line.format(state=state, info=info))
     assert not out.exists()
+
+
+def test_convert_sphere_into_a_symlink_to_an_empty_folder_writes_into_that_folder(
+        tmp_path: Path) -> None:
+    root = _sphere_folder(tmp_path / "sphere", ("00001",))
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    link = tmp_path / "dst"
+    link.symlink_to(empty)
+    result = _invoke("convert-sphere", str(root), str(link))
+    assert result.exit_code == 0, result.output
+    assert link.is_symlink()
+    assert sorted(p.name for p in empty.iterdir()) == ["00001", "deployment.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dst", "empty", "sphere"]
+
+
+def test_example_into_a_broken_link_or_under_a_file_is_refused(tmp_path: Path) -> None:
+    broken = tmp_path / "broken"
+    broken.symlink_to(tmp_path / "nowhere")
+    _exact(_invoke("example", str(broken)),
+           f"{broken}: a broken symbolic link (to {tmp_path / 'nowhere'}); remove it, or "
+           "choose another folder")
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    _exact(_invoke("example", str(afile / "sub")), f"{afile / 'sub'}: {afile} is not a folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "broken"]

@@ -55,6 +55,7 @@ from greenloc.datasets.folder import (
     Origin,
     RecordingTables,
     RssTable,
+    fresh_folder,
     window_tables,
     write_recording,
 )
@@ -657,10 +658,8 @@ def convert_sphere(
         raise GreenlocError(f"{base}: the sequences have different metadata folders "
                             f"({', '.join(map(str, sorted(meta_dirs)))}): convert them apart")
     meta, deployment = _sphere_inputs(chosen[0], meta_dirs.pop(), None)
-    dst = Path(dst_root)
-    if dst.exists() and (not dst.is_dir() or any(dst.iterdir())):
-        raise GreenlocError(f"{dst}: exists and is not an empty folder; convert-sphere writes "
-                            "a fresh folder (remove it, or choose another)")
+    dst = fresh_folder(dst_root, "convert-sphere writes a fresh folder (remove it, or "
+                                 "choose another)")
     window_s = deployment.timing.window_seconds
     checked = []
     for seq in chosen:  # every sequence read and checked before anything is written

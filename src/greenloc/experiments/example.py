@@ -46,6 +46,7 @@ from greenloc.datasets.folder import (
     RecordingTables,
     RssTable,
     example_path,
+    fresh_folder,
     write_recording,
 )
 from greenloc.errors import GreenlocError
@@ -173,11 +174,7 @@ def copy_example(dst: str | os.PathLike[str]) -> Path:
     if not os.fspath(dst).strip():
         raise GreenlocError("the example's folder is an empty path; give a folder name")
     given = Path(dst)
-    if given.exists() and (not given.is_dir() or any(given.iterdir())):
-        raise GreenlocError(f"{given}: exists and is not an empty folder; choose another")
-    # the link stays, and leads to the example (os.replace would not replace a link's
-    # folder, and the folder is not the link's to remove)
-    where = given.resolve() if given.is_symlink() and given.is_dir() else given
+    where = fresh_folder(given, "choose another")
     try:
         where.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{where.name}.", suffix=".tmp", dir=where.parent))
