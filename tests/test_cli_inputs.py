@@ -1422,3 +1422,17 @@ def test_example_into_a_broken_link_or_under_a_file_is_refused(tmp_path: Path) -
     afile.write_text("x")
     _exact(_invoke("example", str(afile / "sub")), f"{afile / 'sub'}: {afile} is not a folder")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "broken"]
+
+
+def test_studies_do_not_write_into_the_sphere_folder(tmp_path: Path) -> None:
+    sphere = _sphere_folder(tmp_path / "sphere")
+    before = _tree(sphere)
+    never = "greenloc never writes into its inputs: choose another output folder"
+    inside = sphere / "out"
+    _exact(_invoke("validate", "--sphere", str(sphere), "--out", str(inside), "--runs", "1",
+                   "--no-progress"),
+           f"{inside}: the output folder is inside the SPHERE data folder {sphere}; {never}")
+    _exact(_invoke("reproduce", "--sphere", str(sphere), "--out", str(sphere),
+                   "--no-progress"),
+           f"{sphere}: the output folder is the SPHERE data folder {sphere}; {never}")
+    assert _tree(sphere) == before and not inside.exists()

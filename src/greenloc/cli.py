@@ -291,6 +291,8 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
     base = _validation_config(read_section(config_file, "validation"), config_file, {})
     _check_execution(workers, dask_scheduler)
     check_output_dir(out)
+    if root is not None:
+        check_not_an_input(out, [("SPHERE data folder", root)])
     from greenloc.experiments.validation import (
         LEAVE_ONE_OUT,
         SEQUENTIAL,
@@ -442,6 +444,7 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
     _check_execution(workers, dask_scheduler)
     check_output_dir(out)
     root = sphere_root(sphere)
+    check_not_an_input(out, [("SPHERE data folder", root)])
     loaded = None
     runs_chosen = options.get("runs") is not None or "runs" in (file_values or {})
     if config.scenario in BALANCED and not runs_chosen:
