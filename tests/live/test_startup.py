@@ -474,3 +474,29 @@ def test_serve_refuses_more_devices_than_it_tracks_before_connecting(
     line = _one_line(_serve(home, _nowhere(), tmp_path / "state", tmp_path, "--device", many),
                      "257 devices named", "max_devices (256)")
     assert "broker" not in line and not (tmp_path / "state").exists()
+
+
+def test_serve_refuses_a_checkpoint_that_does_not_resume_before_connecting(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    from greenloc.datasets import read_deployment
+    from greenloc.live.checkpoint import _service_of
+    from greenloc.localiser import LocaliserState, load_model_folder, save_state
+
+    dep = read_deployment(home["deployment"])
+    state = tmp_path / "state"
+    (state / "devices" / "a").mkdir(parents=True)
+    (state / "service.json").write_text(json.dumps({
+        "format": "greenloc-serve", "version": 1, "client_id": "greenloc-x",
+        **_service_of(dep), "origin_s": 0.0}))
+    junk = state / "devices" / "a" / "localiser.npz"
+    junk.write_bytes(b"not an npz")
+    before = _snapshot(state)
+    line = _one_line(_serve(home, _nowhere(), state, tmp_path), "not a readable localiser "
+                     "state file")
+    assert str(junk) in line and _snapshot(state) == before
+    # a localiser state that greenloc serve did not write (no controller's progress)
+    folder = load_model_folder(home["model"], locations=dep.locations, ap_names=dep.ap_names)
+    save_state(junk, LocaliserState(folder.localiser))
+    before = _snapshot(state)
+    line = _one_line(_serve(home, _nowhere(), state, tmp_path), "lacks the controller's")
+    assert line.startswith(f"greenloc: error: {junk}: ") and _snapshot(state) == before

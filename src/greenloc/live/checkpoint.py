@@ -174,12 +174,17 @@ class StateDir:
 
     @classmethod
     def check_resumable(cls, root: str | os.PathLike[str], deployment: Deployment) -> None:
-        """Refuse, creating nothing, a state folder another service holds or one written
-        for another deployment or timing."""
+        """Refuse, creating nothing, a state folder another service holds, one written
+        for another deployment or timing, or one whose device checkpoints do not resume
+        (unreadable, or not of this deployment's sizes)."""
         cls.check_unlocked(root)
         doc = _read_service(Path(root))
         if doc is not None:
             _check_service(Path(root), doc, deployment)
+        devices = Path(root) / DEVICES_DIR
+        for folder in sorted(devices.iterdir()) if devices.is_dir() else []:
+            if (folder / STATE_FILE).is_file():
+                _resume_track(folder / STATE_FILE, deployment)
 
     @classmethod
     def check_unlocked(cls, root: str | os.PathLike[str]) -> None:
@@ -293,21 +298,30 @@ def resume_devices(state: StateDir, deployment: Deployment) -> list[DeviceTrack]
     """The devices of a state folder from their checkpoints, each log cut back to the
     plays its checkpoint holds (the journal's replay writes the others again)."""
     tracks = []
-    n_aps = len(deployment.ap_names)
     for folder in state.device_dirs():
         path = state.checkpoint(folder)
         done = 0
         if path.is_file():
-            track = DeviceTrack.resume(load_state(path), deployment.timing.play_windows, n_aps)
-            if track.localiser.n_states != deployment.n_locations or \
-                    track.localiser.model.n_aps != n_aps:
-                raise GreenlocError(f"{path}: the checkpoint's model does not fit the "
-                                    "deployment")
+            track = _resume_track(path, deployment)
             tracks.append(track)
             done = track.plays_logged
         for log in DeviceLogs.of_folder(folder):
             log.keep_below(done)
     return tracks
+
+
+def _resume_track(path: Path, deployment: Deployment) -> DeviceTrack:
+    """The device of the checkpoint ``path``, refused unless it fits ``deployment``."""
+    n_aps = len(deployment.ap_names)
+    state = load_state(path)  # its refusals name the file
+    try:
+        track = DeviceTrack.resume(state, deployment.timing.play_windows, n_aps)
+    except GreenlocError as exc:
+        raise GreenlocError(f"{path}: {exc}") from None
+    if track.localiser.n_states != deployment.n_locations or \
+            track.localiser.model.n_aps != n_aps:
+        raise GreenlocError(f"{path}: the checkpoint's model does not fit the deployment")
+    return track
 
 
 class CheckpointWriter:
