@@ -1436,3 +1436,14 @@ def test_studies_do_not_write_into_the_sphere_folder(tmp_path: Path) -> None:
                    "--no-progress"),
            f"{sphere}: the output folder is the SPHERE data folder {sphere}; {never}")
     assert _tree(sphere) == before and not inside.exists()
+
+
+def test_a_nan_method_option_is_refused(house: tuple[Path, Path], tmp_path: Path) -> None:
+    home, _ = house
+    dep = home / "deployment.toml"
+    dep.write_text(dep.read_text() + "\n[method]\noffset_min_dbm = nan\n")
+    out = tmp_path / "out"
+    _exact(_invoke("run", "--deployment", str(dep), "--train", str(home / "train-1"),
+                   "--stream", str(home / "stream"), "--out", str(out), "--no-progress"),
+           f"{dep}: [method]: offset_min_dbm must be an RSS in [-130, 0] dBm, got nan")
+    assert not out.exists()

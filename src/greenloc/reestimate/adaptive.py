@@ -243,6 +243,9 @@ class AdaptiveUpdate:
         for what, maybe in optional:
             if maybe is not None and not (maybe >= 0 and math.isfinite(maybe)):
                 raise GreenlocError(f"{what} must be finite and >= 0, got {maybe!r}")
+        if not -130.0 <= self.offset_min_dbm <= 0.0:  # NaN too
+            raise GreenlocError(f"offset_min_dbm must be an RSS in [-130, 0] dBm, got "
+                                f"{self.offset_min_dbm!r}")
         if not 0 < self.forget <= 1:
             raise GreenlocError(f"forget must be in (0, 1], got {self.forget!r}")
         if self.forget_every not in FORGET_EVERY:
