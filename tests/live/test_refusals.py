@@ -25,7 +25,7 @@ from tests.live.conftest import free_port
 
 DEP = synth.deployment()
 NUMBERS = sorted(k for k in NUMBER_RANGES if k in {f.name for f in fields(LiveConfig)})
-WHOLE = {"max_devices", "confirm_tries", "teach_per_minute", "announce_nodes"}
+WHOLE = {f.name for f in fields(LiveConfig) if f.type == "int"}
 
 
 def _config(key: str, value: object) -> LiveConfig:
