@@ -1211,13 +1211,17 @@ def test_oracles_partly_off_the_rss_are_warned_about_with_the_share_dropped(
         f"recording's RSS [0, 300) s ({rss}) and are dropped\n")
 
 
-def test_convert_sphere_refuses_labels_off_the_rss(tmp_path: Path) -> None:
+def test_convert_sphere_and_sphere_audit_refuse_labels_off_the_rss(tmp_path: Path) -> None:
     root = _sphere_folder(tmp_path / "sphere", ("00001",))
     labels = root / "train" / "00001" / "location_0.csv"
     _shift(labels, ("start", "end"), 1e6)
+    line = (f"{labels}: its times [1000000, 1000004] s do not overlap the recording's RSS "
+            f"[0, 4) s ({labels.parent / 'acceleration.csv'}); times are seconds on the clock "
+            "of acceleration.csv (correct the times, or check that both files come from the "
+            "same recording)")
     dst = tmp_path / "dst"
-    line = _refused(_invoke("convert-sphere", str(root), str(dst)))
-    assert "do not overlap the recording's RSS" in line and str(labels) in line, line
+    _exact(_invoke("convert-sphere", str(root), str(dst)), line)
+    _exact(_invoke("sphere-audit", str(root)), line)
     assert not dst.exists()
 
 

@@ -473,8 +473,8 @@ def _check_overlap(iv: Intervals | None, win: Windows, rss: RssTable) -> None:
         raise GreenlocError(
             f"{', '.join(iv.origin.files)}: its times [{iv.start_s.min():.10g}, "
             f"{iv.end_s.max():.10g}] s do not overlap {span}; times are seconds on the clock "
-            f"of {RSS_FILE} (correct the times, or check that both files come from the same "
-            "recording)")
+            f"of {Path(rss.origin.name).name} (correct the times, or check that both files "
+            "come from the same recording)")
     for k, name in enumerate(iv.origin.files):
         of_file = iv.origin.file_index == k
         n, total = int((outside & of_file).sum()), int(of_file.sum())
