@@ -96,7 +96,8 @@ def test_engine_gives_the_batch_decisions(home: dict[str, Path], batch: list[dic
     windows = _windows(tmp_path / "state")
     assert len(windows) == len(batch) * loop.play_windows
     assert set(windows["location"]) <= set(synth.LOCATIONS)
-    assert sum(t.endswith("/location") for t, _ in loop.published) == len(windows)
+    lag = loop.cfg.lag_windows  # the last play's last windows are owed at the end
+    assert sum(t.endswith("/location") for t, _ in loop.published) == len(windows) - lag
     stats = loop.engine.stats.summary()
     assert set(stats["accepted"]) == {"rss", "camera", "pir", "clock"}
     assert stats["dropped"] == {}
@@ -413,3 +414,14 @@ def test_a_device_first_seen_later_pays_no_switch_on_of_the_always_on_baseline(
     alone = first["energy_always_on_j"].to_numpy()
     np.testing.assert_allclose(home_always_on, alone[1])  # no switch-on after play 0
     assert alone[0] > alone[1]  # the home's first play pays it
+
+
+def test_a_numbered_payload_nested_too_deep_is_dropped_not_raised(
+        home: dict[str, Path], tmp_path: Path) -> None:
+    loop = _Loop(home, tmp_path / "state", (synth.DEVICE,))
+    nested = b'{"seq": 1, "a": ' + b"[" * 30_000 + b"]" * 30_000 + b"}"
+    loop.engine.handle(f"espresense/devices/{synth.DEVICE}/kitchen-node", nested, False, 0.0)
+    loop.engine.handle(f"espresense/devices/{synth.DEVICE}/kitchen-node",
+                       b'{"seq": 2' + b" " * 70_000 + b"}", False, 0.0)
+    loop.engine.close()
+    assert sum(loop.engine.stats.summary()["dropped"].values()) == 2

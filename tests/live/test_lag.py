@@ -50,19 +50,19 @@ def test_each_window_is_published_once_lag_windows_late(home: dict[str, Path],
     loop.run(loop.events)
     loop.engine.close()
     by_play: dict[int, list[int]] = {}
-    for clock, doc in loop.located:
+    for clock, doc in loop.located:  # always lag windows late, across the plays' ends
         by_play.setdefault(doc["play"], []).append(doc["window"])
-        window_end = doc["time"] + synth.WINDOW_S
-        if doc["window"] < WINDOWS - lag:  # sent at the end of window + lag
-            assert clock == pytest.approx(window_end + lag * synth.WINDOW_S, abs=1e-6)
-        else:  # the play's last ones at its end, smoothed on the whole play
-            assert clock == pytest.approx(T0 + (doc["play"] + 1) * synth.PLAY_S, abs=1e-6)
-    assert all(windows == list(range(WINDOWS)) for windows in by_play.values())
+        sent_s = doc["time"] + synth.WINDOW_S + lag * synth.WINDOW_S
+        assert clock == pytest.approx(sent_s, abs=1e-6)
+    last = max(by_play)
+    assert all(windows == list(range(WINDOWS)) for p, windows in by_play.items() if p < last)
+    assert by_play[last] == list(range(WINDOWS - lag))  # the recording ends: the rest owed
     # the log's live estimate is the one published
     rows = _windows(tmp_path / "state")
     published = {(d["play"], d["window"]): d["location"] for _, d in loop.located}
     assert all(published[(p, w)] == live for p, w, live in
-               zip(rows["play"], rows["window"], rows["live_location"], strict=True))
+               zip(rows["play"], rows["window"], rows["live_location"], strict=True)
+               if (p, w) in published)
 
 
 def test_a_lag_of_a_whole_play_publishes_the_plays_smoothed_estimate(
@@ -103,7 +103,7 @@ def test_a_correction_is_published_from_the_window_it_arrives_in(
 
 def test_lag_windows_is_range_checked(home: dict[str, Path], tmp_path: Path) -> None:
     dep = read_deployment(home["deployment"])
-    assert live_config(dep).lag_windows == 0
+    assert live_config(dep).lag_windows == 5
     for value in (-1, 2.5, "3", 601):
         bad = with_live(home, tmp_path, lag_windows=value)
         with pytest.raises(GreenlocError, match="lag_windows"):

@@ -113,7 +113,7 @@ BAD: list[tuple[str, str, bytes | str]] = [
 
 def test_bad_messages_are_counted_dropped_and_exported(home: dict[str, Path], make_broker: Any,
                                                        observe: Any, tmp_path: Path) -> None:
-    home = with_live(home, tmp_path, stats_seconds=0.5)
+    home = with_live(home, tmp_path, stats_seconds=0.5, lag_windows=0)  # each window at once
     broker = make_broker()
     observer = observe(broker)
     log = tmp_path / "serve.log"

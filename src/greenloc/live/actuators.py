@@ -281,6 +281,9 @@ class Switchboard:
         """The state last asked for (None: the safe states)."""
         self.asked = False
         """Whether anything was asked yet."""
+        self._asked: dict[str, bool] = {}
+        """Switch -> the state last commanded (a switch already asked for a state is not
+        asked again, but after a reconnection)."""
         self.confirmed: dict[str, bool | None] = {s.name: None for s in self.switches}
         self.pending: dict[str, _Pending] = {}
         self.timeline: dict[str, list[tuple[float, bool]]] = {s.name: [] for s in self.switches}
@@ -302,10 +305,12 @@ class Switchboard:
         self.wanted, self.asked = wanted, True
         targets = [(s, wanted if wanted is not None else s.safe == "on")
                    for s in self.switches if wanted is not None or s.safe != "leave"]
+        targets = [(s, on) for s, on in targets if force or self._asked.get(s.name) != on]
         if not targets:
             return
         for s, on in targets:  # all waited for before any answer can come
             self.pending[s.name] = _Pending(on, 1, now_s + self.confirm_s)
+            self._asked[s.name] = on
         for s, on in targets:
             self.publish(*s.command(on), qos=1)
         what = "to their safe state (no device present)" if wanted is None else \

@@ -125,8 +125,9 @@ class LiveConfig:
         oracles takes ``on`` if any says so).
     lag_windows : int
         The location published for each window is its fixed-lag smoothed estimate,
-        this many windows late (0: the filtered estimate, at once); docs/live.md,
-        "Fixed lag", measures the accuracy each lag buys.
+        this many windows late (0: the filtered estimate, at once). The default 5 (5 s
+        late with 1 s windows) took SPHERE's live room accuracy from 87.9 % to 90.7 % and
+        its room changes per hour from 143 to 94 (docs/live.md, "Fixed lag").
     safe_when_away : bool
         While no device is present (every one away, or none seen yet) the switches
         take their ``safe_state`` (on by default: a security camera watches the empty
@@ -183,7 +184,7 @@ class LiveConfig:
     exclude: tuple[str, ...] = ()
     safe_state: dict[str, str] = field(default_factory=dict)
     safe_when_away: bool = True
-    lag_windows: int = 0
+    lag_windows: int = 5
     away_seconds: float = 30.0
     forget_seconds: float = 3600.0
     announce_nodes: int = 2

@@ -97,6 +97,9 @@ class DeviceTrack:
         self.smoother = FixedLagSmoother(localiser.model, 0)
         self._starts: list[float] = []
         """Start of each window of the open play closed so far."""
+        self._owed: list[WindowEstimate] = []
+        """The last play's last windows, smoothed on the whole play, published one per
+        window of the next play."""
         self._used: list[int] | None = []
         """The location each of them was folded in as known at (``NO_LABEL``: none);
         None: fold them in again (the smoother was rebuilt mid-play)."""
@@ -161,17 +164,21 @@ class DeviceTrack:
 
     def close_window(self, window: int, start_s: float, end_s: float,
                      lag_windows: int = 0) -> list[WindowEstimate]:
-        """The live estimates due once window ``window`` (``[start_s, end_s)``) of the open
+        """The live estimate due once window ``window`` (``[start_s, end_s)``) of the open
         play is over, from the model as it stands (a play still waiting in ``closing`` is
-        processed first): with a lag of ``L`` windows, window ``window - L``'s, smoothed
-        on the windows up to this one (at the play's last window, the rest of the play's
-        too); none in a play's first ``L`` windows.
+        processed first): with a lag of ``L`` windows, the estimate of the window ``L``
+        windows back, smoothed on the windows up to this one; one per window, always
+        ``L`` windows late (a play's last ``L`` windows are smoothed on the whole play at
+        its end and published during the next play's first ``L`` windows); none in the
+        device's first ``L`` windows.
 
         The user's corrections are known locations: a corrected window's estimate is its
         corrected location (p = 1) and the estimates around it carry on from it; a
-        correction of windows already folded in folds the play in again with it, so the
-        estimate published at the end of the window a correction arrives in follows it
-        (when its span reaches back to the lagged window)."""
+        correction of windows already folded in folds the play in again with it. So the
+        estimate published at the end of the window a correction arrives in is the
+        corrected location: the lagged window's, when the correction's span reaches back
+        to it, else the corrected window's own (the older estimates still owed are then
+        dropped: they would show the room the user corrected)."""
         if window == 0:
             if self.smoother.lag_windows != lag_windows:
                 self.smoother = FixedLagSmoother(self.localiser.model, lag_windows)
@@ -188,16 +195,25 @@ class DeviceTrack:
             for k, state in enumerate(known[:-1]):
                 self.smoother.step(self.sums.window_mean(k), _state(state))
         self._used = known
-        due = self.smoother.step(self.sums.window_mean(window), _state(known[-1]))
-        if window == self.sums.total.shape[0] - 1:
-            due += self.smoother.flush()
-        estimates = []
-        for k, posterior in due:
-            best = int(posterior.argmax())
-            estimates.append(WindowEstimate(self.open_play, k, self._starts[k], best,
-                                            float(posterior[best]), posterior))
-        self.live.extend(estimates)
-        return estimates
+        due = [self._estimate(k, p) for k, p in
+               self.smoother.step(self.sums.window_mean(window), _state(known[-1]))]
+        if due and known[due[0].window] == NO_LABEL and known[-1] != NO_LABEL:
+            due = []  # the lagged window is not corrected, this one is: show it now
+        if known[-1] != NO_LABEL and not due:
+            self._owed = []
+            due = [self._estimate(window, np.eye(len(self.localiser.coords_m))[known[-1]])]
+        if window == self.sums.total.shape[0] - 1:  # the rest, in the next play's windows
+            self._owed = [self._estimate(k, p) for k, p in self.smoother.flush()]
+            self.live.extend(self._owed)
+        elif self._owed:
+            due = [self._owed.pop(0), *due]
+        self.live.extend(e for e in due if e.play == self.open_play)
+        return due
+
+    def _estimate(self, window: int, posterior: NDArray[np.float64]) -> WindowEstimate:
+        best = int(posterior.argmax())
+        return WindowEstimate(self.open_play, window, self._starts[window], best,
+                              float(posterior[best]), posterior)
 
     def _known(self, end_s: float) -> list[int]:
         """The corrections' location of each window of the open play closed so far, the
@@ -242,6 +258,7 @@ class DeviceTrack:
         self.sums = RssSums(*self.sums.total.shape)
         self.closing = None
         self.live = []
+        self._owed = []
 
     def end_play(self) -> None:
         """The open play is over: its readings wait in ``closing`` for :meth:`close_play`,

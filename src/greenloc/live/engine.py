@@ -39,7 +39,15 @@ from greenloc.live.checkpoint import CheckpointWriter, DeviceLogs, StateDir, res
 from greenloc.live.config import LiveConfig
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.journal import HEADER, Dedup, Journal, decode, digest, encode
-from greenloc.live.messages import Correction, Ignore, Message, Reject, RssReading, span_text
+from greenloc.live.messages import (
+    MAX_PAYLOAD_BYTES,
+    Correction,
+    Ignore,
+    Message,
+    Reject,
+    RssReading,
+    span_text,
+)
 from greenloc.live.publishers import (
     Counters,
     Discovery,
@@ -272,10 +280,12 @@ class Engine:
         """A numbered message (``seq``, per topic): the numbers skipped are messages lost
         on the way (by the broker, say, when its queue for the service overflows). A
         number at or below the last is a redelivery or a sender that started again."""
+        if len(payload) > MAX_PAYLOAD_BYTES:
+            return  # the inbox drops it (too_large)
         try:
             seq = json.loads(payload).get("seq")
-        except (ValueError, AttributeError, UnicodeDecodeError):
-            return
+        except (ValueError, AttributeError, UnicodeDecodeError, RecursionError):
+            return  # not a numbered JSON object (or nested deeper than the reader goes)
         if isinstance(seq, bool) or not isinstance(seq, int):
             return
         last = self._seq.get(topic)
