@@ -32,7 +32,7 @@ from greenloc.live.bootstrap import BOOTSTRAP_FILE, MODEL_DIR, BootstrapTracking
 from greenloc.live.checkpoint import safe_name
 from greenloc.live.service import ServeOptions, model_of, read_setup
 from greenloc.live.windowing import assemble_play
-from greenloc.localiser import FitSettings
+from greenloc.localiser import MODEL_INFO_FILE, FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
     NOT_COVERED,
@@ -144,6 +144,9 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert_same_as_run(state, booted_run)
     boot = loop.engine.bootstrap
     assert boot is not None and boot.done
+    with open(boot.model_dir / MODEL_INFO_FILE, "rb") as f:  # fitted at the home's timing
+        fitted = tomllib.load(f)["model"]
+    assert (fitted["window_seconds"], fitted["play_seconds"]) == (synth.WINDOW_S, synth.PLAY_S)
     progress = boot.progress()
     assert progress["plays"] == booted["plays"]
     assert progress["oracle_seconds"] == booted["oracle_seconds"] == 9 * synth.PLAY_S

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.atomic import write_with
-from greenloc.controller import S1, Settings
+from greenloc.controller import S1, Settings, warm_up
 from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
 from greenloc.live.device import DeviceTrack, WindowEstimate
@@ -49,7 +49,7 @@ from greenloc.localiser.bootstrap import (
     covered_locations,
     fit_sequences,
 )
-from greenloc.localiser.folder import evidence_info, fit_info, oracles_info
+from greenloc.localiser.folder import evidence_info, fit_info, oracles_info, timing_info
 from greenloc.localiser.prior import WEAK_HIT_PROB, PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table, with_corrections
 
@@ -388,14 +388,16 @@ class Bootstrap:
         localiser = AdaptiveLocaliser(start.model, self.deployment.coords_m,
                                       method=self.plan.settings.method.build())
         dep = self.deployment
+        table = start.weak_table if self.plan.pir_table is None else self.plan.pir_table
+        warm_up(localiser, dep.timing.play_windows, table)  # compiled here, not in the loop
         info = {"model": {"deployment": dep.name, "locations": list(dep.locations),
+                          **timing_info(dep.timing.window_seconds, dep.timing.play_seconds),
                           "access_points": list(dep.ap_names),
                           "oracles": oracles_info(dep.oracle_info),
                           "bootstrap": progress,
                           "prior": start.prior,
                           "evidence": evidence_info(dep.locations, start.evidence),
                           "fit": fit_info(start.model)}}
-        table = start.weak_table if self.plan.pir_table is None else self.plan.pir_table
         return ModelFolder(localiser, table, info)
 
     def hand_over(self, tracking: Tracking, model: ModelFolder, window: int) -> None:
