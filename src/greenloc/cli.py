@@ -555,7 +555,7 @@ def _folder_of(deployment_file: Path) -> Path:
                    "--bootstrap-seconds), the first model fitted from them; the rest of the "
                    "stream is run.")
 @click.option("--bootstrap-seconds", type=float, default=None, metavar="S",
-              help="With --bootstrap: its time limit (default 86400).")
+              help="With --bootstrap: its time limit (default 21600, 6 h).")
 def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | None,
         stream_dirs: tuple[Path, ...], out: Path, policy: str | None, no_progress: bool,
         bootstrap_windows: int | None, bootstrap_seconds: float | None,
@@ -718,10 +718,11 @@ def _broker_options(fn: Any) -> Any:
                    "'*' for any); default: the [live] table's devices.")
 @click.option("--bootstrap-windows", type=int, default=None, metavar="N",
               help="Without --model: windows of oracle evidence every oracle-covered "
-                   "location needs before the first model is fitted (default 120).")
+                   "location needs before the first model is fitted (default 120; a location "
+                   "only weak sensors cover needs a quarter of it).")
 @click.option("--bootstrap-seconds", type=float, default=None, metavar="S",
               help="Without --model: the bootstrap ends after this long whatever the "
-                   "evidence (default 86400, a day).")
+                   "evidence (default 21600, 6 h).")
 @click.option("--forget", "forget_devices", multiple=True, metavar="DEVICE|PATTERN",
               help="Instead of serving: remove the broker's retained topics (discovery, "
                    "location, play, stats, presence) of the devices matched (repeatable, "

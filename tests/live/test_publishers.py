@@ -163,6 +163,9 @@ def test_bootstrap_progress_is_a_diagnostic_entity(tmp_path: Path) -> None:
     assert with_percent(progress | {"seconds": 540.0})["percent"] == 90.0  # time's share
     assert with_percent(progress | {"windows": {"kitchen": 50}})["percent"] == 99.9
     assert with_percent(progress | {"done": True})["percent"] == 100.0
+    # a room only weak sensors cover needs its own (smaller) count
+    weak = progress | {"needs": {"kitchen": 10, "living": 4}}
+    assert with_percent(weak)["percent"] == 75.0  # (1 + 2 / 4) / 2
 
 
 def test_dropped_counts_are_logged_only_when_they_change(tmp_path: Path) -> None:

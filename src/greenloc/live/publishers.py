@@ -432,12 +432,15 @@ class Counters:
 
 def with_percent(progress: dict[str, Any]) -> dict[str, Any]:
     """The bootstrap's progress with ``percent``: 100 once done, else the larger of its
-    time's share of ``max_seconds`` and the covered locations' mean share of
-    ``min_windows`` (each capped at 1), below 100."""
+    time's share of ``max_seconds`` and the covered locations' mean share of the
+    windows each needs (``needs``: ``min_windows``, or ``weak_windows`` for a location
+    only weak sensors cover; each share capped at 1), below 100."""
     if progress.get("done"):
         return progress | {"percent": 100.0}
-    windows = list(progress.get("windows", {}).values())
+    counts = progress.get("windows", {})
+    needs = progress.get("needs", {})
     need = progress.get("min_windows") or 1
-    by_windows = sum(min(1.0, n / need) for n in windows) / len(windows) if windows else 0.0
+    shares = [min(1.0, n / max(1, needs.get(name, need))) for name, n in counts.items()]
+    by_windows = sum(shares) / len(shares) if shares else 0.0
     by_time = progress.get("seconds", 0.0) / (progress.get("max_seconds") or math.inf)
     return progress | {"percent": min(99.9, round(100.0 * max(by_windows, by_time), 1))}
