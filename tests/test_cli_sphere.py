@@ -335,13 +335,17 @@ def test_intervals_far_outside_the_recording_are_clipped_quietly(tmp_path: Path)
     import warnings
 
     from greenloc.datasets import load_sphere
+    from greenloc.datasets.folder import OutsideWarning
 
     root = tmp_path / "late"
     _write(root, {"pir.csv": "start,end,name,index\n0.5,1e300,kitchen,4\n",
                   "video_hallway.csv": "t,centre_2d_x\n1e300,1.0\n"})
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         (rec,) = load_sphere(root)
+    # no arithmetic warning: only the camera frame dropped, said as such
+    assert [(w.category, str(w.message).split(":")[0]) for w in caught] == [
+        (OutsideWarning, str(root / "train" / "00001" / "video_hallway.csv"))]
     kitchen = rec.house.index("kitchen")
     assert (rec.weak_labels["pir:kitchen"] == kitchen).all()  # active to the end
     assert (rec.oracle_labels["camera:hallway"] == -1).all()  # after the recording
