@@ -58,6 +58,7 @@ from paho.mqtt.enums import CallbackAPIVersion
 
 from greenloc.datasets.deployment import Deployment, Oracle, Timing, write_deployment
 from greenloc.hmm import GaussianHMM
+from greenloc.live.config import LiveConfig
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder, save_model_folder
 
 TARGET_P99_MS = 50.0
@@ -71,8 +72,9 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def setup(folder: Path, play_s: float) -> None:
-    """A deployment of 5 rooms and 4 nodes, and a model fitted on synthetic RSS."""
+def setup(folder: Path, play_s: float, lag_windows: int) -> None:
+    """A deployment of 5 rooms and 4 nodes (the live estimate ``lag_windows`` late), and a
+    model fitted on synthetic RSS."""
     rng = np.random.default_rng(0)
     coords = rng.uniform(0, 8, (N_LOCATIONS, 3))
     dep = Deployment(name="bench", locations=tuple(f"room{i}" for i in range(N_LOCATIONS)),
@@ -80,7 +82,7 @@ def setup(folder: Path, play_s: float) -> None:
                      oracles=(Oracle("cam", "hard", ("room0",)),),
                      timing=Timing(window_seconds=1.0, play_seconds=play_s),
                      controller={"policy": "epsilon-greedy"},
-                     live={"max_devices": 10_000})
+                     live={"max_devices": 10_000, "lag_windows": lag_windows})
     write_deployment(dep, folder / "deployment.toml")
     means = rng.uniform(-90, -50, (N_LOCATIONS, len(NODES)))
     states = rng.integers(0, N_LOCATIONS, 5000)
@@ -147,6 +149,9 @@ def main() -> int:
     parser.add_argument("--warmup", type=float, default=5.0,
                         help="Seconds left out of the latencies at the start.")
     parser.add_argument("--play-seconds", type=float, default=10.0)
+    parser.add_argument("--lag", type=int, default=LiveConfig().lag_windows,
+                        help="[live] lag_windows (default: the service's); the latency is "
+                             "timed from the end of the window that makes an estimate due")
     parser.add_argument("--processes", type=int, default=1,
                         help="Services sharing the devices by --device patterns (1-10).")
     parser.add_argument("--ids", action="store_true",
@@ -160,7 +165,7 @@ def main() -> int:
     if mosquitto is None:
         sys.exit("mosquitto is not installed (Debian: apt-get install -y mosquitto)")
     folder = Path(tempfile.mkdtemp(prefix="greenloc-bench-serve-"))
-    setup(folder, args.play_seconds)
+    setup(folder, args.play_seconds, args.lag)
     port = free_port()
     (folder / "m.conf").write_text(f"listener {port} 127.0.0.1\nallow_anonymous true\n"
                                    "max_queued_messages 0\nset_tcp_nodelay true\nuser root\n")
@@ -246,15 +251,16 @@ def main() -> int:
     estimated = set()
     for recv, device, t in received:
         estimated.add(device)
-        if t < cut or t + 1.0 > began + args.seconds or device not in owner:
+        due = t + 1.0 + args.lag  # the end of the window that makes it due (1 s windows)
+        if t < cut or due > began + args.seconds or device not in owner:
             continue
-        window_ms[owner[device]].append((recv - (t + 1.0)) * 1e3)
-        i = int(device[3:])
-        if (i, int(t)) in last_send:
-            packet_ms[owner[device]].append((recv - last_send[(i, int(t))]) * 1e3)
+        window_ms[owner[device]].append((recv - due) * 1e3)
+        i, last = int(device[3:]), int(t) + args.lag  # that window's last reading
+        if (i, last) in last_send:
+            packet_ms[owner[device]].append((recv - last_send[(i, last)]) * 1e3)
     taken = [st["accepted"].get("rss", 0) for st in stats]
     print(f"devices {args.devices} x {len(NODES)} nodes x {args.hz:g} Hz for "
-          f"{args.seconds:g} s, plays of {args.play_seconds:g} s, "
+          f"{args.seconds:g} s, plays of {args.play_seconds:g} s, lag {args.lag} window(s), "
           f"{len(services)} service process(es); load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} at the end")
     print(f"sent {count} readings ({count / duration:.0f}/s); the services took "

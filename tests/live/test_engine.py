@@ -425,3 +425,14 @@ def test_a_numbered_payload_nested_too_deep_is_dropped_not_raised(
                        b'{"seq": 2' + b" " * 70_000 + b"}", False, 0.0)
     loop.engine.close()
     assert sum(loop.engine.stats.summary()["dropped"].values()) == 2
+
+
+def test_the_sequence_numbers_followed_are_bounded(home: dict[str, Path], tmp_path: Path,
+                                                   monkeypatch: Any) -> None:
+    monkeypatch.setattr("greenloc.live.engine.MAX_NUMBERED_TOPICS", 3)
+    loop = _Loop(home, tmp_path / "state", ("*",))
+    for k in range(10):
+        loop.engine._count_gap(f"espresense/devices/x{k}/kitchen-node", b'{"seq": 1}')
+    assert len(loop.engine._seq) == 3
+    assert set(loop.engine._seq) == {f"espresense/devices/x{k}/kitchen-node" for k in (7, 8, 9)}
+    loop.engine.close()

@@ -248,7 +248,7 @@ class FixedLagSmoother:
         t = self._steps - 1
         if t < self.lag_windows:
             return []
-        return [(t - self.lag_windows, self._smoothed()[0])]
+        return [(t - self.lag_windows, self._smoothed(oldest=True)[0])]
 
     def flush(self) -> list[tuple[int, FloatArray]]:
         """The stretch is over: the steps not yet returned, smoothed on the whole
@@ -261,18 +261,19 @@ class FixedLagSmoother:
         self.reset()
         return out
 
-    def _smoothed(self) -> list[FloatArray]:
+    def _smoothed(self, oldest: bool = False) -> list[FloatArray]:
         """The kept steps' posteriors given every step folded so far, oldest first (the
-        backward pass scaled, redone in logs where it underflows)."""
+        backward pass scaled, redone in logs where it underflows); ``oldest``: only the
+        oldest kept step's (the one a step makes final)."""
         recent = self._filter._recent
-        newest = recent[-1][0].copy()  # filtered
         if len(recent) == 1:
-            return [newest]
-        rows = self._scaled_pass() or self._log_pass()
-        return [*rows, newest]
+            return [recent[-1][0].copy()]  # filtered
+        rows = self._scaled_pass(oldest) or self._log_pass()
+        return rows[:1] if oldest else [*rows, recent[-1][0].copy()]
 
-    def _scaled_pass(self) -> list[FloatArray] | None:
-        """The kept steps' posteriors but the newest, or None on underflow."""
+    def _scaled_pass(self, oldest: bool = False) -> list[FloatArray] | None:
+        """The kept steps' posteriors but the newest (``oldest``: the oldest's alone), or
+        None on underflow."""
         recent = self._filter._recent
         trans = self._filter._trans
         beta = np.ones(self.n_states)
@@ -283,6 +284,8 @@ class FixedLagSmoother:
             if not top > _UNDERFLOW:
                 return None
             beta /= top
+            if oldest and i:
+                continue
             v = recent[i][0] * beta
             c = v.sum()
             if not c > _UNDERFLOW:

@@ -60,6 +60,10 @@ from greenloc.live.stats import Stats
 from greenloc.live.tracking import Tracking
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder, save_model_folder
 
+MAX_NUMBERED_TOPICS = 100_000
+"""Most topics whose ``seq`` numbers are followed (a sender inventing topics, with
+``--device '*'``, cannot grow the memory without bound)."""
+
 
 class Engine:
     """The service's logic over a state folder.
@@ -294,6 +298,8 @@ class Engine:
                 lost = seq - last - 1
                 self.stats.lost += lost
                 self._lost_in_play += lost
+            if last is None and len(self._seq) >= MAX_NUMBERED_TOPICS:
+                del self._seq[next(iter(self._seq))]  # the topic numbered longest ago
             self._seq[topic] = seq
         elif seq <= 1:
             self._seq[topic] = seq  # the sender started again (a redelivery is ignored)
