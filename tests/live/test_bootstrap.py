@@ -7,7 +7,6 @@ resumes it."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import threading
 import time
@@ -23,7 +22,7 @@ from click.testing import CliRunner
 import greenloc.live.bootstrap as bootstrap_module
 from greenloc.cli import main
 from greenloc.datasets import read_deployment, read_recording
-from greenloc.datasets.sphere import ENV_VAR, convert_sphere
+from greenloc.datasets.sphere import convert_sphere
 from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
 from greenloc.experiments.run import RunResult, run_command
@@ -385,13 +384,12 @@ def test_the_first_fit_runs_off_the_message_loop(
     assert any("bootstrap done after play 8" in line for line in loop.logged)
 
 
-@pytest.mark.skipif(not os.environ.get(ENV_VAR), reason=f"${ENV_VAR} not set")
 def test_serve_without_a_model_locates_a_sphere_recording_from_minute_one(
-        make_broker: Any, observe: Any, tmp_path: Path) -> None:
+        sphere_dir: Path, make_broker: Any, observe: Any, tmp_path: Path) -> None:
     """One SPHERE recording at speed 200 into serve without a model (the bootstrap does
     not end within it): a location for at least 90 % of its windows, each marked with
     its source, the oracles' where a camera sees the person."""
-    convert_sphere(os.environ[ENV_VAR], tmp_path / "sphere", sequences=["00001"])
+    convert_sphere(sphere_dir, tmp_path / "sphere", sequences=["00001"])
     home = {"deployment": tmp_path / "sphere" / "deployment.toml",
             "recording": tmp_path / "sphere" / "00001"}
     dep = read_deployment(home["deployment"])
@@ -423,6 +421,7 @@ def test_serve_without_a_model_locates_a_sphere_recording_from_minute_one(
     observer.wait_offline()
     estimates = [json.loads(p) for p in observer.messages[topic] if p]
     windows = {(e["play"], e["window"]) for e in estimates}
+    print(f"located {len(windows)} of {rec.n_windows} windows")
     assert len(windows) >= 0.9 * rec.n_windows, (len(windows), rec.n_windows)
     assert {e["source"] for e in estimates} == {"oracle", "prior"}
     hard = rec.hard_states()

@@ -4,16 +4,14 @@ on SPHERE's recordings streamed as one it ends within the documented time."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
-import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from greenloc.datasets import read_deployment
-from greenloc.datasets.sphere import ENV_VAR, convert_sphere
+from greenloc.datasets.sphere import convert_sphere
 from greenloc.datasets.stream import cut_plays
 from greenloc.experiments.run import read_recordings
 from greenloc.localiser import FitSettings
@@ -73,9 +71,9 @@ SPHERE_END_S = 6060.0
 (bed1, PIR only, has 114 windows in the eight recordings)."""
 
 
-@pytest.mark.skipif(not os.environ.get(ENV_VAR), reason=f"${ENV_VAR} not set")
-def test_the_default_rule_ends_on_sphere_streamed_as_one(tmp_path: Path) -> None:
-    convert_sphere(os.environ[ENV_VAR], tmp_path / "sphere")
+def test_the_default_rule_ends_on_sphere_streamed_as_one(sphere_dir: Path,
+                                                        tmp_path: Path) -> None:
+    convert_sphere(sphere_dir, tmp_path / "sphere")
     dep = read_deployment(tmp_path / "sphere" / "deployment.toml")
     recs = read_recordings(dep, sorted(p for p in (tmp_path / "sphere").iterdir()
                                        if p.is_dir()), labelled=False, what="recording")
