@@ -11,8 +11,9 @@ is active in, the location active longest winning (``docs/format.md``,
 arrival order, so a play replayed in its recording's order gives the reader's
 means exactly.
 
-:class:`ForwardFilter` is the live estimate: the filtering distribution
-``P(state_t | RSS of the play up to t)``, one window at a time.
+The live estimate is the engine's :class:`~greenloc.hmm.FixedLagSmoother` over these
+windows (``[live] lag_windows``; lag 0: the filtering distribution ``P(state_t | RSS
+of the play up to t)``), one window at a time (:class:`~greenloc.live.device.DeviceTrack`).
 """
 
 from __future__ import annotations
