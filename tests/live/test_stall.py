@@ -14,13 +14,17 @@ from tests.live import synth
 from tests.live.conftest import greenloc, replay_args, serve_args, stop
 
 MAX_GAP_S = 2.0
+PLAY_S = 10.0
+"""The test home's plays on the wall clock (its first play end comes 10 s in)."""
 COMPILE_TIMEOUT_S = 240.0
 """A cold compile on a busy 2-core machine takes tens of seconds."""
 
 
 def test_the_first_play_end_with_a_cold_cache_leaves_no_gap_in_the_estimates(
-        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path,
+        make_broker: Any, observe: Any, tmp_path: Path,
         monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the compile at start-up the largest gap was 14.9 s here."""
+    home = synth.write_home(tmp_path / "home", play_s=PLAY_S)  # short plays: a quick test
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba-cache"))  # empty: cold
     broker = make_broker()
     observer = observe(broker)
@@ -33,7 +37,7 @@ def test_the_first_play_end_with_a_cold_cache_leaves_no_gap_in_the_estimates(
     rlog = tmp_path / "replay.log"
     replay = greenloc(*replay_args(home, broker, tmp_path, "--speed", "10"), log=rlog)
     topic = f"greenloc/{synth.DEVICE}/location"
-    play_s = synth.PLAY_S
+    play_s = PLAY_S
     # past the first play end (the wall clock's play is PLAY_S seconds) and a few windows
     observer.wait(lambda: any(json.loads(m)["play"] >= 1 and json.loads(m)["window"] >= 3
                               for m in observer.messages.get(topic, [])),
