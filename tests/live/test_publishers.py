@@ -381,3 +381,14 @@ def test_a_clean_stop_leaves_every_device_not_home() -> None:
     presence.leave(["a", "b", "stray", "resumed"])
     assert sent == [(f"greenloc/{d}/presence", "not_home", True, 1)
                     for d in ("a", "b", "resumed")]
+
+
+def test_the_devices_counted_one_by_one_are_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("greenloc.live.stats.MAX_DROPPING_DEVICES", 3)
+    stats = Stats(lambda _line: None)
+    for k in range(10):  # a sender inventing ids past max_devices
+        stats.drop("device_limit", "too many", "espresense/devices/x/n", f"x{k}")
+    stats.drop("device_limit", "too many", "espresense/devices/x/n", "x1")
+    assert set(stats.device_dropped) == {"x0", "x1", "x2"}
+    assert stats.device_dropped["x1"]["device_limit"] == 2
+    assert stats.dropped["device_limit"] == 11  # the service's totals count every one

@@ -15,6 +15,11 @@ SWITCH_COUNTS = ("confirmed", "retried", "unconfirmed")
 LOG_EVERY_S = 10.0
 """A reason is logged at most once per this many seconds (with the count since)."""
 
+MAX_DROPPING_DEVICES = 10_000
+"""Most devices whose dropped messages are counted one by one; beyond, their drops
+count in the service's totals only (a sender inventing ids past ``max_devices`` cannot
+grow the counters, or ``stats.json``, without bound)."""
+
 
 class Stats:
     """Messages accepted per kind, dropped per reason, per device and in all."""
@@ -48,7 +53,8 @@ class Stats:
         """One message dropped; logged unless ``reason`` was logged in the last
         :data:`LOG_EVERY_S` seconds."""
         self.dropped[reason] += 1
-        if device is not None:
+        if device is not None and (device in self.device_dropped or
+                                   len(self.device_dropped) < MAX_DROPPING_DEVICES):
             self.device_dropped.setdefault(device, Counter())[reason] += 1
         now = self._clock()
         last = self._last_log.get(reason)
