@@ -5,8 +5,9 @@ plays a stopped service missed are one gap, never processed, no switch toggled f
 from __future__ import annotations
 
 import json
+import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -173,12 +174,25 @@ def _write_part(home: dict[str, Path], folder: Path, keep: Callable[[np.ndarray]
     return {**home, "recording": folder}
 
 
+@pytest.fixture
+def reap() -> Iterator[list[subprocess.Popen[bytes]]]:
+    """The processes a test starts, killed at its end if still running (a failed
+    assertion must not leave a service reconnecting for ever)."""
+    procs: list[subprocess.Popen[bytes]] = []
+    yield procs
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
 def _commands(order: list[tuple[str, bytes]], camera: str) -> list[bytes]:
     return [p for t, p in order if t == f"frigate/{camera}/detect/set"]
 
 
 def test_a_silence_replayed_through_mosquitto_puts_the_cameras_in_their_safe_state(
-        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path) -> None:
+        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path,
+        reap: list[subprocess.Popen[bytes]]) -> None:
     silence = T0 + 4 * synth.PLAY_S + 7.0
     silent = _write_part(home, tmp_path / "silent",
                          lambda t: ~((t >= silence) & (t < silence + SILENCE_S)))
@@ -188,6 +202,7 @@ def test_a_silence_replayed_through_mosquitto_puts_the_cameras_in_their_safe_sta
     serve = start_serve(silent, broker, state, tmp_path, observer, log, "--clock", "payload")
     rlog = tmp_path / "replay.log"
     rep = greenloc(*replay_args(silent, broker, tmp_path, "--speed", "200"), log=rlog)
+    reap += [serve, rep]
     assert rep.wait(120) == 0, rlog.read_text()
     plays = plays_csv(state)
     wait_rows(plays, N_PLAYS, 30, log)
@@ -212,7 +227,8 @@ def test_a_silence_replayed_through_mosquitto_puts_the_cameras_in_their_safe_sta
 
 
 def test_a_restart_over_a_gap_through_mosquitto_toggles_no_switch(
-        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path) -> None:
+        home: dict[str, Path], make_broker: Any, observe: Any, tmp_path: Path,
+        reap: list[subprocess.Popen[bytes]]) -> None:
     t0 = T0
     stop_s = t0 + 5 * synth.PLAY_S + 11.0
     back_s = t0 + 14 * synth.PLAY_S  # a replay starts on a play of the service's grid
@@ -225,6 +241,7 @@ def test_a_restart_over_a_gap_through_mosquitto_toggles_no_switch(
     serve = start_serve(first, broker, state, tmp_path, observer, log, "--clock", "payload")
     rep = greenloc(*replay_args(first, broker, tmp_path, "--speed", "200"),
                    log=tmp_path / "replay1.log")
+    reap += [serve, rep]
     assert rep.wait(120) == 0, (tmp_path / "replay1.log").read_text()
     time.sleep(1.0)
     assert stop(serve, log) == 0, log.read_text()  # its cameras to their safe state
@@ -234,6 +251,7 @@ def test_a_restart_over_a_gap_through_mosquitto_toggles_no_switch(
     serve = start_serve(second, broker, state, tmp_path, observer, log, "--clock", "payload")
     rep = greenloc(*replay_args(second, broker, tmp_path, "--speed", "200"),
                    log=tmp_path / "replay2.log")
+    reap += [serve, rep]
     assert rep.wait(120) == 0, (tmp_path / "replay2.log").read_text()
     time.sleep(1.0)
     assert stop(serve, log) == 0, log.read_text()

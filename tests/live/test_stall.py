@@ -30,21 +30,28 @@ def test_the_first_play_end_with_a_cold_cache_leaves_no_gap_in_the_estimates(
     observer = observe(broker)
     state, log = tmp_path / "state", tmp_path / "serve.log"
     serve = greenloc(*serve_args(home, broker, state, tmp_path, "--clock", "wall"), log=log)
-    observer.wait(lambda: b"online" in observer.messages.get("greenloc/status", [])
-                  or serve.poll() is not None, COMPILE_TIMEOUT_S, "the service to be online")
-    assert serve.poll() is None, log.read_text()
-    assert "the play end's code is ready" in log.read_text()
-    rlog = tmp_path / "replay.log"
-    replay = greenloc(*replay_args(home, broker, tmp_path, "--speed", "10"), log=rlog)
-    topic = f"greenloc/{synth.DEVICE}/location"
-    play_s = PLAY_S
-    # past the first play end (the wall clock's play is PLAY_S seconds) and a few windows
-    observer.wait(lambda: any(json.loads(m)["play"] >= 1 and json.loads(m)["window"] >= 3
-                              for m in observer.messages.get(topic, [])),
-                  3 * play_s, "the second play's estimates")
-    assert stop(serve, log) == 0, log.read_text()
-    replay.kill()
-    replay.wait(10)
+    replay = None
+    try:
+        observer.wait(lambda: b"online" in observer.messages.get("greenloc/status", [])
+                      or serve.poll() is not None, COMPILE_TIMEOUT_S, "the service to be online")
+        assert serve.poll() is None, log.read_text()
+        assert "the play end's code is ready" in log.read_text()
+        rlog = tmp_path / "replay.log"
+        replay = greenloc(*replay_args(home, broker, tmp_path, "--speed", "10"), log=rlog)
+        topic = f"greenloc/{synth.DEVICE}/location"
+        play_s = PLAY_S
+        # past the first play end (the wall clock's play is PLAY_S seconds) and a few windows
+        observer.wait(lambda: any(json.loads(m)["play"] >= 1 and json.loads(m)["window"] >= 3
+                                  for m in observer.messages.get(topic, [])),
+                      3 * play_s, "the second play's estimates")
+        assert stop(serve, log) == 0, log.read_text()
+        replay.kill()
+        replay.wait(10)
+    finally:  # a failed assertion leaves no service reconnecting for ever
+        for proc in (serve, replay):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
     arrived = observer.arrived[topic]
     gaps = [b - a for a, b in itertools.pairwise(arrived)]
     assert len(arrived) >= play_s
