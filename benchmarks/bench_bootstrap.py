@@ -19,7 +19,7 @@ import numpy as np
 from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
 from greenloc.datasets.stream import cut_plays
-from greenloc.experiments.run import read_recordings
+from greenloc.experiments.run import bootstrap_plays, read_recordings
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
@@ -54,17 +54,12 @@ def main() -> None:
         evidence = BootstrapEvidence(dep.n_locations, settings)
         reached: dict[str, float] = {}
         ended = None
-        for rec in recs:
-            hard, weak = rec.hard_states(), rec.weak_states()
-            for start, stop in cut_plays(rec.n_windows, dep.timing.play_windows):
-                evidence.add(rec.name, rec.rss_dbm[start:stop], hard[start:stop],
-                             weak[start:stop])
-                evidence.play_done(play_s)
-                for name, count, k in zip(dep.locations, evidence.counts, need, strict=True):
-                    if count >= k and name not in reached:
-                        reached[name] = evidence.seconds
-                if ended is None and rule.done(evidence.counts, covered, evidence.seconds):
-                    ended = evidence.seconds
+        for _ in bootstrap_plays(evidence, recs, dep):
+            for name, count, k in zip(dep.locations, evidence.counts, need, strict=True):
+                if count >= k and name not in reached:
+                    reached[name] = evidence.seconds
+            if ended is None and rule.done(evidence.counts, covered, evidence.seconds):
+                ended = evidence.seconds
         print(f"\nmin_windows {n} (PIR-only rooms {rule.weak_windows}):")
         for name, k in zip(dep.locations, need, strict=True):
             at = reached.get(name)

@@ -22,8 +22,7 @@ from pathlib import Path
 
 from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.datasets.stream import cut_plays
-from greenloc.experiments.run import read_recordings
+from greenloc.experiments.run import bootstrap_plays, read_recordings
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     BootstrapEvidence,
@@ -42,14 +41,9 @@ def fit_once(converted: Path) -> None:
     settings, rule = FitSettings(), BootstrapRule()
     covered = covered_locations(dep.oracle_info, dep.locations, settings)
     evidence = BootstrapEvidence(dep.n_locations, settings)
-    for rec in recs:
-        hard, weak = rec.hard_states(), rec.weak_states()
-        for start, stop in cut_plays(rec.n_windows, dep.timing.play_windows):
-            if rule.done(evidence.counts, covered, evidence.seconds):
-                break
-            evidence.add(rec.name, rec.rss_dbm[start:stop], hard[start:stop],
-                         weak[start:stop])
-            evidence.play_done(dep.timing.play_seconds)
+    for _ in bootstrap_plays(evidence, recs, dep):  # the plays up to the rule's end
+        if rule.done(evidence.counts, covered, evidence.seconds):
+            break
     sequences = evidence.sequences()
     worker = threading.Thread(target=fit_sequences, args=(
         sequences, dep.n_locations, settings, dep.coords_m, dep.ap_positions_m))

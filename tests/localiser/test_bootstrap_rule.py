@@ -12,8 +12,7 @@ from hypothesis import strategies as st
 
 from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.datasets.stream import cut_plays
-from greenloc.experiments.run import read_recordings
+from greenloc.experiments.run import bootstrap_plays, read_recordings
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
@@ -82,14 +81,9 @@ def test_the_default_rule_ends_on_sphere_streamed_as_one(sphere_dir: Path,
     rule, earlier = BootstrapRule(), BootstrapRule(max_seconds=90 * 86_400.0)
     evidence = BootstrapEvidence(dep.n_locations, settings)
     ended = None
-    for rec in recs:
-        hard, weak = rec.hard_states(), rec.weak_states()
-        for start, stop in cut_plays(rec.n_windows, dep.timing.play_windows):
-            evidence.add(rec.name, rec.rss_dbm[start:stop], hard[start:stop],
-                         weak[start:stop])
-            evidence.play_done(dep.timing.play_seconds)
-            if ended is None and rule.done(evidence.counts, covered, evidence.seconds):
-                ended = evidence.seconds
+    for _ in bootstrap_plays(evidence, recs, dep):
+        if ended is None and rule.done(evidence.counts, covered, evidence.seconds):
+            ended = evidence.seconds
     assert ended == SPHERE_END_S < rule.max_seconds
     # every covered room then had its windows; bed1 never reaches the full minimum
     bed1 = dep.locations.index("bed1")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -386,6 +386,21 @@ def _from_window(rec: Recording, start: int) -> Recording:
                    weak_active_s=cut(rec.weak_active_s), corrections=rec.corrections[start:])
 
 
+def bootstrap_plays(evidence: BootstrapEvidence, streams: Sequence[Recording],
+                    deployment: Deployment) -> Iterator[tuple[int, int]]:
+    """Feed the stream to ``evidence`` one play at a time, the oracles on (the
+    bootstrap's plays): after each, (index of its recording in ``streams``, the window
+    the play ends at)."""
+    play_s = deployment.timing.play_seconds
+    for i, rec in enumerate(streams):
+        hard, weak = rec.hard_states(), rec.weak_states()
+        for start, stop in cut_plays(rec.n_windows, deployment.timing.play_windows):
+            evidence.add(rec.name, rec.rss_dbm[start:stop], hard[start:stop],
+                         weak[start:stop])
+            evidence.play_done(play_s)
+            yield i, stop
+
+
 def bootstrap_stream(deployment: Deployment, streams: Sequence[Recording],
                      settings: Settings, rule: BootstrapRule
                      ) -> tuple[ModelFolder, list[Recording], dict[str, Any]]:
@@ -396,27 +411,23 @@ def bootstrap_stream(deployment: Deployment, streams: Sequence[Recording],
     evidence = BootstrapEvidence(deployment.n_locations, settings.fit)
     covered = covered_locations(deployment.oracle_info, deployment.locations, settings.fit)
     play_s = deployment.timing.play_seconds
-    for i, rec in enumerate(streams):
-        hard, weak = rec.hard_states(), rec.weak_states()
-        for start, stop in cut_plays(rec.n_windows, deployment.timing.play_windows):
-            evidence.add(rec.name, rec.rss_dbm[start:stop], hard[start:stop],
-                         weak[start:stop])
-            evidence.play_done(play_s)
-            if not rule.done(evidence.counts, covered, evidence.seconds):
-                continue
-            fitted = evidence.fit(deployment.coords_m, deployment.ap_positions_m)
-            localiser = AdaptiveLocaliser(fitted.model, deployment.coords_m,
-                                          method=settings.method.build())
-            energy = deployment_energy_model(deployment.oracles, len(deployment.ap_names))
-            seconds = [play_s] * evidence.plays
-            rest = ([_from_window(rec, stop)] if stop < rec.n_windows else []) + \
-                list(streams[i + 1:])
-            if not rest:
-                break
-            info = {"plays": evidence.plays, "oracle_seconds": evidence.seconds,
-                    "energy_j": float(play_energy(energy, seconds, seconds).total_j.sum()),
-                    "windows": evidence.windows(deployment.locations, covered)}
-            return ModelFolder(localiser, fitted.weak_table, {}), rest, info
+    for i, stop in bootstrap_plays(evidence, streams, deployment):
+        if not rule.done(evidence.counts, covered, evidence.seconds):
+            continue
+        fitted = evidence.fit(deployment.coords_m, deployment.ap_positions_m)
+        localiser = AdaptiveLocaliser(fitted.model, deployment.coords_m,
+                                      method=settings.method.build())
+        energy = deployment_energy_model(deployment.oracles, len(deployment.ap_names))
+        seconds = [play_s] * evidence.plays
+        rec = streams[i]
+        rest = ([_from_window(rec, stop)] if stop < rec.n_windows else []) + \
+            list(streams[i + 1:])
+        if not rest:
+            break
+        info = {"plays": evidence.plays, "oracle_seconds": evidence.seconds,
+                "energy_j": float(play_energy(energy, seconds, seconds).total_j.sum()),
+                "windows": evidence.windows(deployment.locations, covered)}
+        return ModelFolder(localiser, fitted.weak_table, {}), rest, info
     raise GreenlocError(f"the bootstrap ({rule.min_windows} windows per oracle-covered "
                         f"location, at most {rule.max_seconds:g} s) did not end before the "
                         "stream's last play: nothing left to run")
