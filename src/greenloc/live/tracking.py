@@ -193,10 +193,10 @@ class Tracking:
         self.grid: PlayGrid | None = None
         self.next_window = 0
         self.defer_plays = False
-        self.lag_windows = 0
-        """The live estimates' fixed lag (``[live] lag_windows``)."""
         """Leave the processing of ended plays to :meth:`process_due` (the service loop
         calls it outside the network's callbacks, so the estimates go out first)."""
+        self.lag_windows = 0
+        """The live estimates' fixed lag (``[live] lag_windows``)."""
         self._due: list[int] = []
         self._records: list[dict[str, Any]] = []
         """Records of the due play's devices processed so far (a play end's work may be
