@@ -217,14 +217,12 @@ class DeviceTrack:
 
     def _known(self, end_s: float) -> list[int]:
         """The corrections' location of each window of the open play closed so far, the
-        last ending at ``end_s`` (``NO_LABEL`` where none; a later correction wins)."""
-        ends = [*self._starts[1:], end_s]
-        known = [NO_LABEL] * len(ends)
-        for start, end, location in self.corrections:
-            for k, (a, b) in enumerate(zip(self._starts, ends, strict=True)):
-                if start < b and end > a:
-                    known[k] = location
-        return known
+        last ending at ``end_s``: :meth:`taught`'s rule, the one the play learns by."""
+        if not self.corrections:
+            return [NO_LABEL] * len(self._starts)
+        n = len(self._starts)
+        width_s = (end_s - self._starts[0]) / n
+        return self._corrected(Windows(t0_s=self._starts[0], width_s=width_s, n=n)).tolist()
 
     def teach(self, start_s: float, end_s: float, location: int) -> None:
         """A correction: the wearer was at ``location`` from ``start_s`` to ``end_s`` (a
@@ -235,13 +233,18 @@ class DeviceTrack:
         """(W,) the corrections' location per window of the play (``NO_LABEL`` where
         none), by the hard oracles' rule: every window a span overlaps."""
         n = data.window_starts.shape[0]
-        labels = np.full(n, NO_LABEL, dtype=np.int64)
-        win = Windows(t0_s=data.start_s, width_s=(data.end_s - data.start_s) / n, n=n)
+        return self._corrected(Windows(t0_s=data.start_s,
+                                       width_s=(data.end_s - data.start_s) / n, n=n))
+
+    def _corrected(self, win: Windows) -> NDArray[np.int64]:
+        """(W,) the corrections' location per window of ``win`` (``NO_LABEL`` where
+        none; a later correction wins): every window a span overlaps."""
+        labels = np.full(win.n, NO_LABEL, dtype=np.int64)
         for start, end, location in self.corrections:
-            if end <= data.start_s or start >= data.end_s:
+            if end <= win.t0_s or start >= win.end_s:
                 continue
-            hit = interval_counts(win, np.array([max(start, data.start_s)]),
-                                  np.array([min(end, data.end_s)])) > 0
+            hit = interval_counts(win, np.array([max(start, win.t0_s)]),
+                                  np.array([min(end, win.end_s)])) > 0
             labels[hit] = location
         return labels
 
