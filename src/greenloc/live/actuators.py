@@ -277,10 +277,6 @@ class Switchboard:
         self.stats = stats
         self.confirm_s = config.confirm_seconds
         self.tries = config.confirm_tries
-        self.wanted: bool | None = None
-        """The state last asked for (None: the safe states)."""
-        self.asked = False
-        """Whether anything was asked yet."""
         self._asked: dict[str, bool] = {}
         """Switch -> the state last commanded (a switch already asked for a state is not
         asked again, but after a reconnection)."""
@@ -300,9 +296,6 @@ class Switchboard:
         """Ask every switch for ``wanted`` (None: its safe state, ``[live] safe_state``; a
         ``leave`` switch is not commanded) when it differs from what was asked last (or
         ``force``, after a reconnection); each is then waited for."""
-        if wanted == self.wanted and not force and self.asked:
-            return
-        self.wanted, self.asked = wanted, True
         targets = [(s, wanted if wanted is not None else s.safe == "on")
                    for s in self.switches if wanted is not None or s.safe != "leave"]
         targets = [(s, on) for s, on in targets if force or self._asked.get(s.name) != on]
