@@ -30,7 +30,7 @@ ALLOWED: dict[str, set[str]] = {
     "envs": BASE | {"controller", "localiser", "sim"},
     "experiments": BASE | {"hmm", "reestimate", "agents", "sim", "datasets", "controller",
                            "envs", "localiser", "energy", "plots"},
-    "live": BASE | {"hmm", "reestimate", "agents", "localiser", "controller", "energy",
+    "live": BASE | {"reestimate", "agents", "localiser", "controller", "energy",
                     "datasets"},
     "plots": {"errors", "atomic", "records", "energy"},  # energy: the one share-saved rule
     "energy": {"errors"},
@@ -138,16 +138,14 @@ def test_plots_never_use_pyplot() -> None:
 
 
 def test_live_computes_no_emission_and_runs_no_experiment() -> None:
-    """The service estimates online with the engine's FixedLagSmoother (the filter at lag
-    0) and steps with the controller's sensing_step: no Gaussian density or forward
-    recursion of its own."""
+    """The service estimates online with the localiser's OnlineEstimate and steps with
+    the controller's sensing_step: it imports nothing of the engine (greenloc.hmm) and has
+    no Gaussian density or forward recursion of its own."""
     for source in (ROOT / "live").rglob("*.py"):
         text = source.read_text(encoding="utf-8")
         for module, name in _imports(source):
             assert not module.startswith(("greenloc.experiments", "greenloc.envs")), source
-            if module.startswith("greenloc.hmm"):
-                assert module == "greenloc.hmm" and name in ("FixedLagSmoother", "GaussianHMM"), \
-                    (source, module, name)
+            assert not module.startswith("greenloc.hmm"), (source, module, name)
         for maths in ("math.pi", "np.pi", "transmat_", "means_", "stds_"):
             assert maths not in text, (source, maths)
 

@@ -30,9 +30,8 @@ from greenloc.agents import TabularAgent
 from greenloc.controller import MODE_NAMES, S1, Controller, ControllerSettings, sensing_step
 from greenloc.datasets.windows import Windows, interval_counts
 from greenloc.errors import GreenlocError
-from greenloc.hmm import FixedLagSmoother
 from greenloc.live.windowing import PlayData, RssSums
-from greenloc.localiser import AdaptiveLocaliser, LocaliserState
+from greenloc.localiser import AdaptiveLocaliser, LocaliserState, OnlineEstimate
 from greenloc.observations import NO_LABEL
 
 
@@ -94,15 +93,12 @@ class DeviceTrack:
         self.open_play = self.next_play
         self.sums = RssSums(play_windows, n_aps)
         self.closing: RssSums | None = None
-        self.smoother = FixedLagSmoother(localiser.model, 0)
+        self.online = OnlineEstimate(localiser)
         self._starts: list[float] = []
         """Start of each window of the open play closed so far."""
         self._owed: list[WindowEstimate] = []
         """The last play's last windows, smoothed on the whole play, published one per
         window of the next play."""
-        self._used: list[int] | None = []
-        """The location each of them was folded in as known at (``NO_LABEL``: none);
-        None: fold them in again (the smoother was rebuilt mid-play)."""
         self.live: list[WindowEstimate] = []
         self.corrections: list[tuple[float, float, int]] = []
         """The user's corrections not yet learned: (start, end, location), oldest first."""
@@ -180,30 +176,24 @@ class DeviceTrack:
         to it, else the corrected window's own (the older estimates still owed are then
         dropped: they would show the room the user corrected)."""
         if window == 0:
-            if self.smoother.lag_windows != lag_windows:
-                self.smoother = FixedLagSmoother(self.localiser.model, lag_windows)
-            self.smoother.reset()
-            self._starts, self._used = [], []
+            if self.online.lag_windows != lag_windows:
+                self.online = OnlineEstimate(self.localiser, lag_windows)
+            self.online.reset()
+            self._starts = []
         if len(self._starts) != window:  # the play's first windows not closed here (resumed)
             width_s = end_s - start_s
             self._starts = [start_s - (window - k) * width_s for k in range(window)]
-            self._used = None
         self._starts.append(start_s)
         known = self._known(end_s)
-        if known[:-1] != self._used:  # a correction reached windows folded in, or a new model
-            self.smoother.reset()
-            for k, state in enumerate(known[:-1]):
-                self.smoother.step(self.sums.window_mean(k), _state(state))
-        self._used = known
         due = [self._estimate(k, p) for k, p in
-               self.smoother.step(self.sums.window_mean(window), _state(known[-1]))]
+               self.online.step(self.sums.window_mean, [_state(s) for s in known])]
         if due and known[due[0].window] == NO_LABEL and known[-1] != NO_LABEL:
             due = []  # the lagged window is not corrected, this one is: show it now
         if known[-1] != NO_LABEL and not due:
             self._owed = []
             due = [self._estimate(window, np.eye(len(self.localiser.coords_m))[known[-1]])]
         if window == self.sums.total.shape[0] - 1:  # the rest, in the next play's windows
-            self._owed = [self._estimate(k, p) for k, p in self.smoother.flush()]
+            self._owed = [self._estimate(k, p) for k, p in self.online.flush()]
             self.live.extend(self._owed)
         elif self._owed:
             due = [self._owed.pop(0), *due]
@@ -306,9 +296,7 @@ class DeviceTrack:
                          "live_probability": math.nan if est is None else est.probability})
         self.mode, self.action = step.next_state, next_action
         self.played = True
-        self._next()
-        self.smoother = FixedLagSmoother(self.localiser.model, self.smoother.lag_windows)
-        self._used = None  # the open play's windows closed so far: again, with the new model
+        self._next()  # the open play's windows closed so far: folded in again, new model
         return record, rows
 
     def _next(self) -> None:

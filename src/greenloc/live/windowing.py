@@ -11,8 +11,8 @@ is active in, the location active longest winning (``docs/format.md``,
 arrival order, so a play replayed in its recording's order gives the reader's
 means exactly.
 
-The live estimate is the engine's :class:`~greenloc.hmm.FixedLagSmoother` over these
-windows (``[live] lag_windows``; lag 0: the filtering distribution ``P(state_t | RSS
+The live estimate is the localiser's :class:`~greenloc.localiser.OnlineEstimate` over
+these windows (``[live] lag_windows``; lag 0: the filtering distribution ``P(state_t | RSS
 of the play up to t)``), one window at a time (:class:`~greenloc.live.device.DeviceTrack`).
 """
 

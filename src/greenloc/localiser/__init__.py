@@ -27,6 +27,7 @@ from greenloc.localiser.folder import (
     load_model_folder,
     save_model_folder,
 )
+from greenloc.localiser.online import OnlineEstimate
 from greenloc.localiser.state import (
     STATE_FILE,
     LocaliserState,
@@ -36,7 +37,7 @@ from greenloc.localiser.state import (
 
 __all__ = ["DECODERS", "MODEL_INFO_FILE", "SOURCES", "STATE_FILE", "WEAK_MODELS",
            "WEAK_TABLE_FILE", "AdaptiveLocaliser", "Decoder", "FitSettings", "LocaliserState",
-           "LocationEvidence", "ModelFolder",
+           "LocationEvidence", "ModelFolder", "OnlineEstimate",
            "PlayOutcome", "StartingModel", "fit_model_family", "fit_starting_model",
            "fit_weak_sensors", "load_model_folder", "load_state", "posterior_of",
            "save_model_folder", "save_state", "stay_reliability", "weak_reliability"]
