@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.datasets.stream import cut_plays
-from greenloc.experiments.run import bootstrap_plays, read_recordings
+from greenloc.home.deployment import read_deployment
+from greenloc.home.stream import cut_plays
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
@@ -27,6 +26,8 @@ from greenloc.localiser.bootstrap import (
     BootstrapRule,
     covered_locations,
 )
+from greenloc.offline.fit import read_recordings
+from greenloc.offline.run import bootstrap_plays
 from sphere_data import data_folder
 
 

@@ -20,9 +20,8 @@ import threading
 import time
 from pathlib import Path
 
-from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.experiments.run import bootstrap_plays, read_recordings
+from greenloc.home.deployment import read_deployment
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     BootstrapEvidence,
@@ -30,6 +29,8 @@ from greenloc.localiser.bootstrap import (
     covered_locations,
     fit_sequences,
 )
+from greenloc.offline.fit import read_recordings
+from greenloc.offline.run import bootstrap_plays
 from sphere_data import data_folder
 
 

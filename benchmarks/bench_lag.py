@@ -23,11 +23,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from greenloc.datasets.stream import SequenceStream
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.lag import LAGS, estimate_name, lag_markdown, lag_study
 from greenloc.experiments.validation import fit_train, load_validation_data
 from greenloc.hmm import FixedLagSmoother, ForwardFilter, GaussianHMM
+from greenloc.home.stream import SequenceStream
 from sphere_data import data_folder
 
 

@@ -26,13 +26,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.datasets import Deployment, read_deployment
-from greenloc.datasets.recording import Recording
 from greenloc.datasets.sphere import convert_sphere
 from greenloc.experiments.example import copy_example
-from greenloc.experiments.run import read_recordings
+from greenloc.home.deployment import Deployment, read_deployment
+from greenloc.home.recording import Recording
 from greenloc.localiser.prior import WEAK_HIT_PROB, PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table
+from greenloc.offline.fit import read_recordings
 from sphere_data import data_folder
 
 Estimator = Callable[[Recording], tuple[NDArray[np.int64], NDArray[np.bool_]]]

@@ -56,8 +56,8 @@ import numpy as np
 import paho.mqtt.client as paho
 from paho.mqtt.enums import CallbackAPIVersion
 
-from greenloc.datasets.deployment import Deployment, Oracle, Timing, write_deployment
 from greenloc.hmm import GaussianHMM
+from greenloc.home.deployment import Deployment, Oracle, Timing, write_deployment
 from greenloc.live.config import LiveConfig
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder, save_model_folder
 

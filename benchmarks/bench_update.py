@@ -23,10 +23,10 @@ import sys
 import time
 from typing import Any
 
-from greenloc.datasets.stream import SequenceStream
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.validation import fit_train, load_validation_data
 from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream
 from greenloc.observations import Play
 from greenloc.reestimate import PlayEvidence, make_update_method
 from sphere_data import data_folder

@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         runs_s = time.perf_counter() - t0
         report_s = 0.0
         if not args.no_report:
-            from greenloc.plots import write_validation_report
+            from greenloc.reports import write_validation_report
 
             t1 = time.perf_counter()
             write_validation_report(records, Path(tmp) / "val", config=config.to_dict(),

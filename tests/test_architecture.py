@@ -24,15 +24,18 @@ ALLOWED: dict[str, set[str]] = {
     "reestimate": BASE | {"hmm"},
     "agents": {"errors"},
     "sim": BASE | {"hmm"},  # the simulator builds its reference models
-    "datasets": BASE | {"energy"},  # the sensor types are those with power figures
+    "home": BASE | {"energy"},  # the sensor types are those with power figures
+    "datasets": BASE | {"home", "energy"},  # SPHERE, converted into the home's format
     "localiser": BASE | {"hmm", "reestimate", "agents"},
     "controller": BASE | {"hmm", "reestimate", "agents", "localiser"},
     "envs": BASE | {"controller", "localiser", "sim"},
-    "experiments": BASE | {"hmm", "reestimate", "agents", "sim", "datasets", "controller",
-                           "envs", "localiser", "energy", "plots"},
+    "experiments": BASE | {"hmm", "reestimate", "agents", "sim", "home", "datasets",
+                           "controller", "envs", "localiser", "energy", "reports"},
+    "offline": BASE | {"reestimate", "localiser", "controller", "home", "energy", "envs",
+                       "experiments"},  # experiments: the scoring and the episode only
     "live": BASE | {"reestimate", "agents", "localiser", "controller", "energy",
-                    "datasets"},
-    "plots": {"errors", "atomic", "records", "energy"},  # energy: the one share-saved rule
+                    "home"},
+    "reports": {"errors", "atomic", "records", "energy"},  # energy: the one share-saved rule
     "energy": {"errors"},
 }
 
@@ -132,8 +135,8 @@ def test_nothing_imports_the_cli() -> None:
             assert "cli" not in _greenloc_imports(source), source
 
 
-def test_plots_never_use_pyplot() -> None:
-    for source in (ROOT / "plots").rglob("*.py"):
+def test_reports_never_use_pyplot() -> None:
+    for source in (ROOT / "reports").rglob("*.py"):
         assert "matplotlib.pyplot" not in source.read_text(encoding="utf-8"), source
 
 
@@ -186,10 +189,16 @@ def test_live_learns_only_through_the_step() -> None:
                                 and target.value.attr == "localiser"), (source, node.lineno)
 
 
-def test_run_is_not_built_on_the_sphere_study() -> None:
-    for module, _ in _imports(ROOT / "experiments" / "run.py"):
-        assert module not in ("greenloc.experiments.validation", "greenloc.experiments.config",
-                              "greenloc.datasets.sphere"), module
+def test_fit_and_run_are_not_built_on_the_studies() -> None:
+    """greenloc fit and run take from the studies their scoring and their episode, nothing
+    of the SPHERE study, the simulation or the studies' configs."""
+    for source in (ROOT / "offline").rglob("*.py"):
+        for module, _ in _imports(source):
+            if module.startswith("greenloc.experiments"):
+                assert module in ("greenloc.experiments.evaluation",
+                                  "greenloc.experiments.adaptive"), (source, module)
+            assert not module.startswith(("greenloc.datasets", "greenloc.sim",
+                                          "greenloc.reports")), (source, module)
 
 
 def test_update_methods_are_built_by_the_registry_only() -> None:
@@ -208,3 +217,33 @@ def test_import_greenloc_is_light() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == ""
+
+
+HEAVY = ("pandas", "matplotlib", "gymnasium", "dask", "greenloc.datasets", "greenloc.experiments",
+         "greenloc.reports", "greenloc.sim", "greenloc.envs", "greenloc.live", "greenloc.offline")
+
+
+def _loaded_by(code: str) -> list[str]:
+    """The modules of :data:`HEAVY` a fresh interpreter has loaded after ``code``."""
+    probe = f"import sys\n{code}\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True)
+    return [m for m in out.stdout.strip().split(",") if m]
+
+
+def test_reading_a_home_loads_no_study() -> None:
+    """deployment.toml is read without pandas, the SPHERE loader or any study; a recording
+    folder (CSV through pandas) without the SPHERE loader, the studies or the reports."""
+    example = ROOT / "home" / "data" / "example"
+    deployment = _loaded_by("from greenloc.home.deployment import read_deployment\n"
+                            f"read_deployment({str(example)!r})")
+    assert deployment == []
+    recording = _loaded_by("from greenloc.home.deployment import read_deployment\n"
+                           "from greenloc.home.folder import read_recording\n"
+                           f"d = read_deployment({str(example)!r})\n"
+                           f"read_recording({str(example / 'stream')!r}, d)")
+    assert recording == ["pandas"]
+
+
+def test_the_probe_sees_a_study_loaded() -> None:
+    assert _loaded_by("import greenloc.datasets") == ["pandas", "greenloc.datasets"]

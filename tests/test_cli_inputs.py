@@ -72,7 +72,7 @@ def _stub_report(records: pd.DataFrame, out_dir: Any, config: Any = None) -> Pat
 
 @pytest.fixture
 def quick_report(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr("greenloc.plots.write_simulation_report", _stub_report)
+    monkeypatch.setattr("greenloc.reports.write_simulation_report", _stub_report)
 
 
 def _sphere_folder(root: Path, names: tuple[str, ...] = ("00001", "00002")) -> Path:
@@ -624,7 +624,7 @@ def test_any_option_value_runs_or_is_one_line_error(case: tuple[str, str]) -> No
     fixed[option] = text
     args = [f"{key}={value}" for key, value in fixed.items()]
     with tempfile.TemporaryDirectory() as tmp, \
-            mock.patch("greenloc.plots.write_simulation_report", _stub_report):
+            mock.patch("greenloc.reports.write_simulation_report", _stub_report):
         out = Path(tmp) / "o"
         result = CliRunner().invoke(main, ["simulate", f"--out={out}", *args, "--no-progress"])
         valid = parsed is not None and _valid(name, parsed)
@@ -703,7 +703,7 @@ def _edit_state(model: Path, edit: Any) -> None:
 def _deployment_with(house: Path, **changes: Any) -> Path:
     from dataclasses import replace
 
-    from greenloc.datasets import read_deployment, write_deployment
+    from greenloc.home.deployment import read_deployment, write_deployment
 
     path = house / "other.toml"
     write_deployment(replace(read_deployment(house), **changes), path)
@@ -712,7 +712,7 @@ def _deployment_with(house: Path, **changes: Any) -> Path:
 
 def test_a_model_for_other_locations_coordinates_or_oracles_is_refused(
         house: tuple[Path, Path], tmp_path: Path) -> None:
-    from greenloc.datasets import Oracle, read_deployment
+    from greenloc.home.deployment import Oracle, read_deployment
 
     home, model = house
     dep = read_deployment(home)
@@ -1032,7 +1032,7 @@ def test_run_interrupted_says_it_saved_nothing(house: tuple[Path, Path], tmp_pat
     def interrupted(*args: Any, **kwargs: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("greenloc.experiments.run.run_command", interrupted)
+    monkeypatch.setattr("greenloc.offline.run.run_command", interrupted)
     home, model = house
     result = _run_model(home, model, tmp_path / "out")
     assert result.exit_code == 130
@@ -1319,7 +1319,7 @@ def test_run_refuses_a_misspelt_live_key(house: tuple[Path, Path], tmp_path: Pat
 
 def test_run_books_an_excluded_camera_always_on_as_serve_does(house: tuple[Path, Path],
                                                               tmp_path: Path) -> None:
-    from greenloc.datasets import read_deployment
+    from greenloc.home.deployment import read_deployment
 
     home, model = house
     dep = home / "deployment.toml"

@@ -13,8 +13,8 @@ import pytest
 from click.testing import CliRunner
 
 from greenloc.cli import main
-from greenloc.datasets import example_path
 from greenloc.energy.defaults import AP_W, WEARABLE_W
+from greenloc.home.folder import example_path
 
 EXAMPLE = example_path()
 DEPLOYMENT = str(EXAMPLE / "deployment.toml")

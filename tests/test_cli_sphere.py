@@ -207,7 +207,7 @@ def converted(sphere_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Pat
 
 
 def test_run_on_converted_sphere(converted: Path, tmp_path: Path) -> None:
-    from greenloc.datasets.deployment import read_deployment
+    from greenloc.home.deployment import read_deployment
 
     out = tmp_path / "run"
     args = ["run", "--deployment", str(converted / "deployment.toml"),
@@ -260,19 +260,15 @@ def test_run_on_converted_sphere(converted: Path, tmp_path: Path) -> None:
 def test_run_gives_the_errors_of_validate(converted: Path, sphere_dir: Path, tmp_path: Path,
                                           policy: str) -> None:
     """convert-sphere + run = validate, for the same split, method and seed."""
-    from greenloc.datasets.deployment import read_deployment
     from greenloc.experiments.config import ValidationConfig
-    from greenloc.experiments.run import (
-        deployment_settings,
-        fit_model,
-        read_recordings,
-        run_stream,
-    )
     from greenloc.experiments.validation import (
         load_validation_data,
         run_validation_run,
         split_for_run,
     )
+    from greenloc.home.deployment import read_deployment
+    from greenloc.offline.fit import deployment_settings, fit_model, read_recordings
+    from greenloc.offline.run import run_stream
 
     cfg = ValidationConfig(runs=1, train_sequences=("00001", "00002", "00003"),
                            test_sequences=("00006", "00007", "00008"), policies=(policy,),
@@ -335,7 +331,7 @@ def test_intervals_far_outside_the_recording_are_clipped_quietly(tmp_path: Path)
     import warnings
 
     from greenloc.datasets import load_sphere
-    from greenloc.datasets.folder import OutsideWarning
+    from greenloc.home.folder import OutsideWarning
 
     root = tmp_path / "late"
     _write(root, {"pir.csv": "start,end,name,index\n0.5,1e300,kitchen,4\n",

@@ -22,11 +22,12 @@ import socket
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import IO, Any
-
-import pandas as pd
+from typing import IO, TYPE_CHECKING, Any
 
 from greenloc.errors import GreenlocError
+
+if TYPE_CHECKING:  # a CSV writer needs no pandas import: reading a home must not load it
+    import pandas as pd
 
 TEMP_SUFFIX = ".tmp"
 """Suffix of the temporary files (their names also start with a dot)."""

@@ -301,7 +301,7 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
         load_study,
         scenario_config,
     )
-    from greenloc.plots.index import write_index_report
+    from greenloc.reports.index import write_index_report
 
     configs = [scenario_config(name, base) for name in ("A", "B")]
     # the SPHERE study is loaded and checked before the simulation writes anything
@@ -496,8 +496,8 @@ def fit(deployment_file: Path, train_dirs: tuple[Path, ...], out: Path,
     OUT/model.toml (with where each location's statistics came from);
     `greenloc run --model OUT` and `greenloc serve --model OUT` start from it.
     """
-    from greenloc.experiments.run import fit_command
     from greenloc.localiser.fitting import WEAK_MIN_RELIABILITY
+    from greenloc.offline.fit import fit_command
 
     check_output_dir(out)
     check_not_an_input(out, [("training recording (--train)", p) for p in train_dirs],
@@ -570,10 +570,10 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
     exist), OUT/summary.json and .md (with the corrected windows), and
     OUT/config.toml.
     """
-    from greenloc.datasets import read_deployment
-    from greenloc.experiments.run import run_command
+    from greenloc.home.deployment import read_deployment
     from greenloc.live.config import live_config
     from greenloc.localiser.bootstrap import MAX_SECONDS, BootstrapRule
+    from greenloc.offline.run import run_command
 
     rule = None if bootstrap_windows is None else BootstrapRule(
         bootstrap_windows, MAX_SECONDS if bootstrap_seconds is None else bootstrap_seconds)

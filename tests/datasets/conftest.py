@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from greenloc.datasets import Recording, load_sphere
+from greenloc.datasets import load_sphere
+from greenloc.home.recording import Recording
 
 ROOMS = ["bath", "bed1", "bed2", "hall", "kitchen", "living", "stairs", "study", "toilet"]
 APS = ["Kitchen_AP", "Lounge_AP", "Upstairs_AP", "Study_AP"]

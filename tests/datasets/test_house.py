@@ -9,8 +9,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from greenloc.datasets import House, available_houses, house_from_dict, load_house
+from greenloc.datasets import available_houses, house_from_dict, load_house
 from greenloc.errors import GreenlocError
+from greenloc.home.recording import House
 
 from .conftest import APS, ROOMS
 

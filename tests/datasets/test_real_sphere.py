@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from greenloc.datasets import Recording, audit_cameras, format_audit
+from greenloc.datasets import audit_cameras, format_audit
+from greenloc.home.recording import Recording
 
 SEQUENCES = [f"{i:05d}" for i in range(1, 9)]
 PRESENT = {

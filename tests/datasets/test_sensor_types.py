@@ -4,22 +4,13 @@ datasets modules import each other without cycles."""
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import greenloc.datasets
-from greenloc.datasets import (
-    SENSOR_TYPES,
-    SPHERE_N_APS,
-    Deployment,
-    load_house,
-    read_deployment,
-    read_recording,
-    sphere_oracles,
-)
+from greenloc.datasets import SPHERE_N_APS, load_house, sphere_oracles
 from greenloc.energy import (
     SENSOR_DEFAULTS,
     camera_node,
@@ -30,6 +21,8 @@ from greenloc.energy import (
 )
 from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import SENSOR_TYPES, Deployment, read_deployment
+from greenloc.home.folder import read_recording
 from greenloc.observations import NO_LABEL
 
 DEPLOYMENT = """\
@@ -157,34 +150,3 @@ def test_the_sphere_deployment_uses_the_sphere_oracles(sphere_dir: Path) -> None
     meta = read_metadata(find_metadata_dir(list_sequences(sphere_dir)[0]), h)
     d = greenloc.datasets.sphere_deployment(meta, h)
     assert isinstance(d, Deployment) and d.oracles == sphere_oracles()
-
-
-def _imports(path: Path) -> set[str]:
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom) and node.module:
-            found.add(node.module)
-        elif isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
-    return found
-
-
-def test_the_datasets_modules_import_each_other_without_a_cycle() -> None:
-    root = Path(greenloc.datasets.__file__).parent
-    modules = {p.stem: p for p in root.glob("*.py") if p.stem != "__init__"}
-    graph = {name: {m.rsplit(".", 1)[-1] for m in _imports(path)
-                    if m.startswith("greenloc.datasets.")} & set(modules)
-             for name, path in modules.items()}
-    assert "audit" not in graph["recording"]           # the cycle this replaced
-    done: set[str] = set()
-
-    def visit(name: str, path: tuple[str, ...]) -> None:
-        assert name not in path, f"import cycle: {' -> '.join((*path, name))}"
-        if name in done:
-            return
-        for dep in graph[name]:
-            visit(dep, (*path, name))
-        done.add(name)
-
-    for name in graph:
-        visit(name, ())

@@ -9,16 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from greenloc.datasets import (
-    Recording,
-    convert_sphere,
-    load_house,
-    load_sphere,
-    load_sphere_sequence,
-    read_deployment,
-    read_recording,
-)
+from greenloc.datasets import convert_sphere, load_house, load_sphere, load_sphere_sequence
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import read_deployment
+from greenloc.home.folder import read_recording
+from greenloc.home.recording import Recording
 
 from .conftest import ROOMS, SequenceMaker, write_sphere
 from .test_audit import swapped_files

@@ -10,7 +10,6 @@ import pytest
 
 from greenloc.datasets import (
     ENV_VAR,
-    Recording,
     list_sequences,
     load_house,
     load_sphere,
@@ -18,6 +17,7 @@ from greenloc.datasets import (
     sphere_root,
 )
 from greenloc.errors import GreenlocError
+from greenloc.home.recording import Recording
 
 from .conftest import APS, SequenceMaker, write_sphere
 

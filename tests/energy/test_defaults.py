@@ -67,7 +67,7 @@ def test_sphere_model_figures() -> None:
     from dataclasses import replace
 
     from greenloc.datasets import SPHERE_N_APS, sphere_oracles
-    from greenloc.datasets.deployment import default_actuator
+    from greenloc.home.deployment import default_actuator
 
     plain = [replace(o, actuator=default_actuator(o.kind, o.sensor)) for o in sphere_oracles()]
     detect = deployment_energy_model(plain, SPHERE_N_APS)

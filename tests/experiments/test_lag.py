@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from greenloc.datasets.stream import SequenceStream, StreamSequence
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.evaluation import ReferenceErrors
@@ -18,6 +17,7 @@ from greenloc.experiments.lag import (
 )
 from greenloc.experiments.validation import ValidationData, fit_train
 from greenloc.hmm import ForwardFilter, GaussianHMM
+from greenloc.home.stream import SequenceStream, StreamSequence
 from greenloc.localiser import AdaptiveLocaliser
 from greenloc.observations import NO_LABEL
 

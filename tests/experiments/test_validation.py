@@ -10,7 +10,6 @@ import pandas as pd
 import pytest
 
 from greenloc.controller import Controller
-from greenloc.datasets.stream import SequenceStream, StreamSequence, cut_plays
 from greenloc.envs import SensingEnv
 from greenloc.errors import GreenlocError
 from greenloc.experiments.adaptive import run_episode
@@ -25,6 +24,7 @@ from greenloc.experiments.validation import (
     validation_tasks,
 )
 from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream, StreamSequence, cut_plays
 from greenloc.localiser import AdaptiveLocaliser
 from greenloc.observations import NO_LABEL, fit_weak_table, symmetric_weak_table
 from greenloc.records import VALIDATION

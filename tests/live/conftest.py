@@ -21,7 +21,7 @@ import paho.mqtt.client as paho
 import pytest
 from paho.mqtt.enums import CallbackAPIVersion
 
-from greenloc.datasets import read_deployment, write_deployment
+from greenloc.home.deployment import read_deployment, write_deployment
 from tests.live import synth
 
 USERS = {"greenloc": "serve-secret", "sensors": "sensor-secret", "admin": "admin-secret"}

@@ -11,24 +11,24 @@ import numpy as np
 
 from greenloc.agents import make_agent, make_policy
 from greenloc.controller import Controller
-from greenloc.datasets.deployment import (
+from greenloc.envs import SensingEnv
+from greenloc.experiments.adaptive import run_episode
+from greenloc.hmm import GaussianHMM
+from greenloc.home.deployment import (
     Actuator,
     Deployment,
     Oracle,
     Timing,
     write_deployment,
 )
-from greenloc.datasets.folder import (
+from greenloc.home.folder import (
     Intervals,
     RecordingTables,
     RssTable,
     read_recording,
     write_recording,
 )
-from greenloc.datasets.stream import SequenceStream, StreamSequence
-from greenloc.envs import SensingEnv
-from greenloc.experiments.adaptive import run_episode
-from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream, StreamSequence
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder, load_state, save_model_folder
 from greenloc.observations import symmetric_weak_table
 from greenloc.reestimate import PaperUpdate

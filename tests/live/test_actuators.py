@@ -13,9 +13,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from greenloc.datasets.deployment import Actuator, write_deployment
 from greenloc.energy import deployment_energy_model, oracle_energy_j
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Actuator, write_deployment
 from greenloc.live.actuators import (
     Booking,
     Switchboard,
@@ -210,7 +210,7 @@ def test_two_devices_share_the_home_energy(home: dict[str, Path], tmp_path: Path
 
 
 def test_a_deployment_with_plugs_is_written_and_read(tmp_path: Path) -> None:
-    from greenloc.datasets.deployment import read_deployment
+    from greenloc.home.deployment import read_deployment
     dep = synth.deployment(actuators={"camera:kitchen": TASMOTA, "camera:living": ZIGBEE})
     again = read_deployment(write_deployment(dep, tmp_path / "deployment.toml"))
     assert [o.actuator for o in again.oracles] == [TASMOTA, ZIGBEE, Actuator("never")]

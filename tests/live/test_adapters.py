@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from greenloc.datasets.deployment import Oracle
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Oracle
 from greenloc.live.adapters import IGNORED, REASONS, Inbox
 from greenloc.live.config import live_config
 from greenloc.live.messages import (

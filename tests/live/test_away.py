@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from greenloc.datasets.folder import Intervals, read_tables, write_recording
 from greenloc.errors import GreenlocError
+from greenloc.home.folder import Intervals, read_tables, write_recording
 from greenloc.live.service import read_setup
 from tests.live import synth
 from tests.live.conftest import greenloc, replay_args, stop, with_live

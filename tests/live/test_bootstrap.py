@@ -21,11 +21,11 @@ from click.testing import CliRunner
 
 import greenloc.live.bootstrap as bootstrap_module
 from greenloc.cli import main
-from greenloc.datasets import read_deployment, read_recording
 from greenloc.datasets.sphere import convert_sphere
 from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
-from greenloc.experiments.run import RunResult, run_command
+from greenloc.home.deployment import read_deployment
+from greenloc.home.folder import read_recording
 from greenloc.live.adapters.teach import correction
 from greenloc.live.bootstrap import BOOTSTRAP_FILE, MODEL_DIR, BootstrapTracking
 from greenloc.live.checkpoint import safe_name
@@ -40,6 +40,7 @@ from greenloc.localiser.bootstrap import (
     evidence_windows,
 )
 from greenloc.observations import NO_LABEL
+from greenloc.offline.run import RunResult, run_command
 from tests.live import synth
 from tests.live.conftest import Broker, Observer, greenloc, password_file, replay_args, stop
 from tests.live.test_broker import wait_rows

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
 from greenloc.live.checkpoint import StateDir
 from greenloc.live.journal import DEDUP_WINDOW, Dedup, decode, digest, encode
 from greenloc.live.messages import ClockTick, HardDetection, RssReading, WeakState

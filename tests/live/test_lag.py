@@ -10,8 +10,8 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from greenloc.datasets import read_deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import read_deployment
 from greenloc.live.config import live_config
 from greenloc.live.service import read_setup
 from tests.live import synth

@@ -9,7 +9,7 @@ from datetime import datetime
 
 import pytest
 
-from greenloc.datasets.deployment import Actuator
+from greenloc.home.deployment import Actuator
 from greenloc.live.actuators import Switchboard, build_switches
 from greenloc.live.adapters import REASONS, Inbox
 from greenloc.live.config import live_config

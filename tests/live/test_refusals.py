@@ -14,8 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from greenloc.cli import main
-from greenloc.datasets.deployment import write_deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import write_deployment
 from greenloc.live.adapters import IGNORED, REASONS, Inbox
 from greenloc.live.config import NUMBER_RANGES, LiveConfig, live_config
 from greenloc.live.messages import Reject
@@ -164,7 +164,7 @@ def test_a_day_long_correction_is_taken() -> None:
 
 
 def test_a_switch_state_nested_too_deep_is_ignored() -> None:
-    from greenloc.datasets.deployment import Actuator
+    from greenloc.home.deployment import Actuator
     from greenloc.live.actuators import Switchboard
     from greenloc.live.stats import Stats
 

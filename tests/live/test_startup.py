@@ -401,8 +401,7 @@ def test_serve_refuses_a_model_fitted_at_another_window_before_connecting(
         home: dict[str, Path], tmp_path: Path) -> None:
     from dataclasses import replace
 
-    from greenloc.datasets import read_deployment, write_deployment
-    from greenloc.datasets.deployment import Timing
+    from greenloc.home.deployment import Timing, read_deployment, write_deployment
     from greenloc.localiser import ModelFolder, load_model_folder, save_model_folder
     from greenloc.localiser.folder import timing_info
 
@@ -478,7 +477,7 @@ def test_serve_refuses_more_devices_than_it_tracks_before_connecting(
 
 def test_serve_refuses_a_checkpoint_that_does_not_resume_before_connecting(
         home: dict[str, Path], tmp_path: Path) -> None:
-    from greenloc.datasets import read_deployment
+    from greenloc.home.deployment import read_deployment
     from greenloc.live.checkpoint import _service_of
     from greenloc.localiser import LocaliserState, load_model_folder, save_state
 

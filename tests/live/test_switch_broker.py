@@ -19,8 +19,8 @@ import pandas as pd
 import pytest
 from paho.mqtt.enums import CallbackAPIVersion
 
-from greenloc.datasets.deployment import Actuator
 from greenloc.energy import deployment_energy_model, play_energy
+from greenloc.home.deployment import Actuator
 from greenloc.live.checkpoint import safe_name
 from tests.live import synth
 from tests.live.conftest import (

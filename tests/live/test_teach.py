@@ -18,9 +18,8 @@ import pandas as pd
 import pytest
 from paho.mqtt.enums import CallbackAPIVersion
 
-from greenloc.datasets.deployment import read_deployment
 from greenloc.energy import deployment_energy_model
-from greenloc.experiments.run import run_command
+from greenloc.home.deployment import read_deployment
 from greenloc.live.adapters import REASONS, Inbox
 from greenloc.live.adapters.teach import correction
 from greenloc.live.config import live_config
@@ -28,6 +27,7 @@ from greenloc.live.messages import Correction, Reject
 from greenloc.live.publishers import ha_key
 from greenloc.live.topics import DeviceFilter
 from greenloc.observations import symmetric_weak_table
+from greenloc.offline.run import run_command
 from tests.live import synth
 from tests.live.conftest import USERS, greenloc, password_file, stop
 from tests.live.test_bootstrap import assert_same_as_run

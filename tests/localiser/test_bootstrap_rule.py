@@ -10,9 +10,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from greenloc.datasets import read_deployment
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.experiments.run import bootstrap_plays, read_recordings
+from greenloc.home.deployment import read_deployment
 from greenloc.localiser import FitSettings
 from greenloc.localiser.bootstrap import (
     HARD_COVERED,
@@ -23,6 +22,8 @@ from greenloc.localiser.bootstrap import (
     BootstrapRule,
     covered_locations,
 )
+from greenloc.offline.fit import read_recordings
+from greenloc.offline.run import bootstrap_plays
 
 ORACLES = [("camera:a", "hard", ("a",)), ("pir:a", "weak", ("a",)),
            ("pir:b", "weak", ("b",))]

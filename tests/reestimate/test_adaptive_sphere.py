@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from greenloc.datasets.stream import SequenceStream
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.validation import fit_train, load_validation_data
 from greenloc.geometry import distance_matrix_m, mean_distance_m
 from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream
 from greenloc.reestimate import AdaptiveUpdate, PlayEvidence
 
 

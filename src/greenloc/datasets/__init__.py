@@ -1,11 +1,13 @@
-"""Recorded data sources: deployments, recording folders, the SPHERE loader and
-converter, the camera audit, and an example deployment.
+"""The SPHERE study's recorded data: the SPHERE Challenge loader and its converter
+into the home's folder format, the camera audit, and the houses shipped with
+greenloc.
 
-A deployment is described by ``deployment.toml`` (:func:`read_deployment`) and
-its recordings by folders of CSV files (:func:`read_recording`); the SPHERE
-Challenge layout is converted into the same tables (:func:`convert_sphere`) and
-windowed by the same code. This package knows no controller: it turns files into
-plain arrays (:class:`Recording`). See ``docs/format.md`` and ``docs/sphere.md``.
+The SPHERE Challenge layout is converted into the tables of a home's recording folder
+(:func:`convert_sphere`; the format is :mod:`greenloc.home`) and windowed by the same
+code. This package knows no controller: it turns files into plain arrays
+(:class:`~greenloc.home.recording.Recording`). See ``docs/sphere.md``; a home's own
+``deployment.toml`` and recordings are read by :mod:`greenloc.home`, which never
+imports this package.
 """
 
 from greenloc.datasets.audit import (
@@ -21,36 +23,7 @@ from greenloc.datasets.audit import (
     describe_remap,
     format_audit,
 )
-from greenloc.datasets.deployment import (
-    DEFAULT_SENSOR,
-    SCHEMA_VERSION,
-    SENSOR_TYPES,
-    Deployment,
-    Oracle,
-    Timing,
-    deployment_from_dict,
-    play_windows,
-    read_deployment,
-    write_deployment,
-)
-from greenloc.datasets.folder import (
-    Intervals,
-    RecordingTables,
-    RssTable,
-    example_path,
-    list_recordings,
-    read_recording,
-    read_tables,
-    window_tables,
-    write_recording,
-)
-from greenloc.datasets.recording import (
-    House,
-    Recording,
-    available_houses,
-    house_from_dict,
-    load_house,
-)
+from greenloc.datasets.house import available_houses, house_from_dict, load_house
 from greenloc.datasets.sphere import (
     ENV_VAR,
     SPHERE_N_APS,
@@ -71,51 +44,30 @@ from greenloc.datasets.sphere import (
 __all__ = [
     "DEFAULT_MIN_SHARE",
     "DEFAULT_MIN_WINDOWS",
-    "DEFAULT_SENSOR",
     "ENV_VAR",
-    "SCHEMA_VERSION",
-    "SENSOR_TYPES",
     "SPHERE_N_APS",
     "CameraAudit",
     "CameraAuditWarning",
     "CameraReport",
     "ConvertedSequence",
-    "Deployment",
-    "House",
-    "Intervals",
-    "Oracle",
-    "Recording",
-    "RecordingTables",
-    "RssTable",
     "SphereMetadata",
-    "Timing",
     "apply_camera_remap",
     "audit_cameras",
     "audit_detections",
     "available_houses",
     "camera_detections",
     "convert_sphere",
-    "deployment_from_dict",
     "describe_remap",
-    "example_path",
     "find_metadata_dir",
     "format_audit",
     "house_from_dict",
-    "list_recordings",
     "list_sequences",
     "load_house",
     "load_sphere",
     "load_sphere_sequence",
-    "play_windows",
-    "read_deployment",
     "read_metadata",
-    "read_recording",
-    "read_tables",
     "sphere_deployment",
     "sphere_oracles",
     "sphere_root",
     "sphere_tables",
-    "window_tables",
-    "write_deployment",
-    "write_recording",
 ]

@@ -38,15 +38,15 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.datasets.audit_result import (
+from greenloc.errors import GreenlocError
+from greenloc.home.audit_result import (
     DEFAULT_MIN_SHARE,
     DEFAULT_MIN_WINDOWS,
     CameraAudit,
     CameraReport,
 )
-from greenloc.datasets.audit_result import CameraAuditWarning as CameraAuditWarning
-from greenloc.datasets.recording import House, Recording
-from greenloc.errors import GreenlocError
+from greenloc.home.audit_result import CameraAuditWarning as CameraAuditWarning
+from greenloc.home.recording import House, Recording
 from greenloc.observations import NO_LABEL
 
 

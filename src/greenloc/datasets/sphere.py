@@ -12,7 +12,7 @@ beside the sequence folders or one level up, as in ``root/train/<seq>`` +
     metadata/rooms.json, access_point_names.json, video_locations.json[, pir_locations.json]
 
 The loader reads a sequence into the packet-level tables of the recording-folder
-format (:mod:`greenloc.datasets.folder`) and windows them with the same code as
+format (:mod:`greenloc.home.folder`) and windows them with the same code as
 any recording folder; :func:`convert_sphere` writes those tables as recording
 folders. Windows are fixed, ``window_s`` long, from ``meta.json`` ``start`` (0 if
 absent) until they cover ``end``. See ``docs/sphere.md`` for the SPHERE rules and
@@ -35,14 +35,16 @@ from numpy.typing import NDArray
 
 from greenloc.atomic import write_text
 from greenloc.datasets import audit as _audit
-from greenloc.datasets.csvfile import (
+from greenloc.datasets.house import load_house
+from greenloc.errors import GreenlocError
+from greenloc.home.csvfile import (
     Table,
     check_non_decreasing,
     finite_column,
     read_table,
     text_column,
 )
-from greenloc.datasets.deployment import (
+from greenloc.home.deployment import (
     DEPLOYMENT_FILE,
     SWITCH_PRESETS,
     Actuator,
@@ -50,7 +52,7 @@ from greenloc.datasets.deployment import (
     Oracle,
     write_deployment,
 )
-from greenloc.datasets.folder import (
+from greenloc.home.folder import (
     Intervals,
     Origin,
     RecordingTables,
@@ -59,8 +61,7 @@ from greenloc.datasets.folder import (
     window_tables,
     write_recording,
 )
-from greenloc.datasets.recording import House, Recording, load_house
-from greenloc.errors import GreenlocError
+from greenloc.home.recording import House, Recording
 
 FloatArray = NDArray[np.float64]
 
@@ -371,7 +372,7 @@ def sphere_tables(path: str | os.PathLike[str], meta: SphereMetadata, *, annotat
     its time; every ``pir.csv`` interval a detection of ``pir:<room>``;
     ``location_<annotator>.csv`` the labels (None if absent); ``meta.json``
     the time span. Rows keep the file and line they come from, so that the
-    checks of :func:`~greenloc.datasets.folder.window_tables` name the SPHERE
+    checks of :func:`~greenloc.home.folder.window_tables` name the SPHERE
     file.
     """
     seq = Path(path)
@@ -421,7 +422,7 @@ def load_sphere_sequence(
 
     The folder is read into the packet-level tables of the recording-folder
     format (:func:`sphere_tables`) and windowed by the same code as any
-    recording folder (:func:`~greenloc.datasets.folder.window_tables`).
+    recording folder (:func:`~greenloc.home.folder.window_tables`).
 
     Parameters
     ----------
@@ -619,7 +620,7 @@ def convert_sphere(
     ``labels.csv`` (when ``location_<annotator>.csv`` exists),
     ``recording.toml`` (the span of ``meta.json``) and ``conversion.json``
     (source, camera audit, renames). Reading a converted folder with
-    :func:`~greenloc.datasets.read_recording` gives the arrays
+    :func:`~greenloc.home.folder.read_recording` gives the arrays
     :func:`load_sphere_sequence` gives, at every window length.
 
     Parameters

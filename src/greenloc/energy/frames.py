@@ -10,14 +10,16 @@ baseline. See ``docs/energy.md``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import overload
+from typing import TYPE_CHECKING, overload
 
 import numpy as np
-import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from greenloc.energy.model import EnergyModel, _check_durations, _parts
 from greenloc.errors import GreenlocError
+
+if TYPE_CHECKING:  # loaded by the frame functions: a deployment's energy needs no pandas
+    import pandas as pd
 
 
 @overload
@@ -61,6 +63,8 @@ def _keys(name: str, keys: Sequence[str]) -> list[str]:
 
 
 def _float_column(records: pd.DataFrame, column: str) -> np.ndarray:
+    import pandas as pd
+
     values = records[column]
     if not pd.api.types.is_numeric_dtype(values) or pd.api.types.is_bool_dtype(values):
         raise GreenlocError(f"records column {column!r} must hold numbers of seconds, "
@@ -100,6 +104,8 @@ def play_energy_frame(records: pd.DataFrame, model: EnergyModel, *,
         on when it has them on and the previous play of its run does not; the
         first play of a run with them on counts as a switch-on.
     """
+    import pandas as pd
+
     if not isinstance(records, pd.DataFrame):
         raise GreenlocError(f"records must be a pandas DataFrame, got {type(records).__name__}")
     if not isinstance(model, EnergyModel):

@@ -28,9 +28,9 @@ from greenloc.controller import (
     ControllerSettings,
     check_method,
 )
-from greenloc.datasets.deployment import TIMING_RANGES
-from greenloc.datasets.deployment import play_windows as play_windows_of
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import TIMING_RANGES
+from greenloc.home.deployment import play_windows as play_windows_of
 from greenloc.localiser import FitSettings
 from greenloc.ranges import Flag, Interval, Key, Name, OneOf, Options, shown
 from greenloc.ranges import coerce as coerce_keys
@@ -308,7 +308,7 @@ class ValidationConfig(ControllerConfig):
     @property
     def play_windows(self) -> int:
         """Windows per play: ``play_seconds / window_seconds``, a whole number (the one
-        play-length rule of :func:`greenloc.datasets.deployment.play_windows`)."""
+        play-length rule of :func:`greenloc.home.deployment.play_windows`)."""
         return play_windows_of(self.play_seconds, self.window_seconds)
 
 

@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.datasets.stream import SequenceStream
 from greenloc.energy import EnergyModel, play_energy
 from greenloc.errors import GreenlocError
 from greenloc.geometry import distance_matrix_m, mean_distance_m
 from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream
 from greenloc.localiser import AdaptiveLocaliser, Decoder
 from greenloc.observations import NO_LABEL, Play, PlaySource
 from greenloc.records import PLAY_COLUMNS, ROOM_KINDS

@@ -8,7 +8,7 @@
     stream/            one 5-minute recording to localise (labels for scoring)
 
 The files generated with ``seed=0`` ship with the package;
-:func:`greenloc.datasets.example_path` says where. The generator lives with the
+:func:`greenloc.home.folder.example_path` says where. The generator lives with the
 experiments because it composes a data source (the simulator) with the format's
 writer; reading the example needs neither. ``docs/format.md`` describes the format and this example.
 
@@ -40,8 +40,9 @@ from typing import TypedDict
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.datasets.deployment import DEPLOYMENT_FILE, Deployment, Oracle, write_deployment
-from greenloc.datasets.folder import (
+from greenloc.errors import GreenlocError
+from greenloc.home.deployment import DEPLOYMENT_FILE, Deployment, Oracle, write_deployment
+from greenloc.home.folder import (
     Intervals,
     RecordingTables,
     RssTable,
@@ -49,7 +50,6 @@ from greenloc.datasets.folder import (
     fresh_folder,
     write_recording,
 )
-from greenloc.errors import GreenlocError
 from greenloc.seeding import DEPLOYMENT_STREAM, PLAYS_STREAM, child_rng, child_seed
 from greenloc.sim import SimulatedDeployment
 

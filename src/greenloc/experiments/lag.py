@@ -4,7 +4,7 @@ Each labelled SPHERE recording is left out in turn (scenario ``L`` of the valida
 :func:`~greenloc.experiments.validation.split_for_run`): the Control model is fitted
 on the others as ``greenloc validate`` fits it
 (:func:`~greenloc.experiments.validation.fit_train`), and the recording is cut into
-plays (:class:`~greenloc.datasets.stream.SequenceStream`). Every play is one stretch,
+plays (:class:`~greenloc.home.stream.SequenceStream`). Every play is one stretch,
 as in ``greenloc serve``: the estimate of each window is the most probable location of
 :class:`~greenloc.hmm.FixedLagSmoother` at each lag (lag 0 is the filtered estimate the
 service publishes), and of the play's smoothed posterior (the Control's decoding of
@@ -25,7 +25,6 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from greenloc.datasets.stream import SequenceStream
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.validation import (
@@ -35,6 +34,7 @@ from greenloc.experiments.validation import (
     split_for_run,
 )
 from greenloc.hmm import FixedLagSmoother, GaussianHMM
+from greenloc.home.stream import SequenceStream
 from greenloc.localiser import AdaptiveLocaliser
 from greenloc.observations import NO_LABEL
 

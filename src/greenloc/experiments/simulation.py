@@ -97,7 +97,7 @@ def run_simulation_study(config: SimulationConfig, out_dir: str | Path, *,
                          workers: int | None = None, dask_scheduler: str | None = None,
                          progress: bool = True) -> tuple[pd.DataFrame, Path]:
     """Run (or resume) the sweep, then write its report; the records and the report path."""
-    from greenloc.plots import write_simulation_report
+    from greenloc.reports import write_simulation_report
 
     records = run_simulation(config, out_dir, workers=workers, dask_scheduler=dask_scheduler,
                              progress=progress)

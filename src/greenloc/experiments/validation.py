@@ -3,7 +3,7 @@
 A run draws its training sequences (unless they are given) and a random order of
 its test sequences from the study seed and the run number; it fits the Control
 HMM on the training labels, cuts the test stream into plays
-(:class:`greenloc.datasets.stream.SequenceStream`) and runs every policy over the
+(:class:`greenloc.home.stream.SequenceStream`) and runs every policy over the
 same plays (common random numbers), the Control and in-sample references decoded
 once per play for all of them
 (:meth:`greenloc.experiments.evaluation.ReferenceErrors.compute`). The test
@@ -25,19 +25,13 @@ from numpy.typing import NDArray
 from greenloc.atomic import write_with
 from greenloc.controller import FIXED_POLICIES, LEARNING_POLICIES, Controller
 from greenloc.controller.policy import duty_cycle_controller
-from greenloc.datasets import (
-    CameraAudit,
-    describe_remap,
-    format_audit,
-    load_sphere,
-)
+from greenloc.datasets import CameraAudit, describe_remap, format_audit, load_sphere
 from greenloc.datasets.sphere import (
     SPHERE_N_APS,
     find_metadata_dir,
     list_sequences,
     sphere_oracles,
 )
-from greenloc.datasets.stream import SequenceStream, StreamSequence, cut_plays
 from greenloc.energy import deployment_energy_model
 from greenloc.errors import GreenlocError
 from greenloc.experiments.adaptive import play_records
@@ -52,6 +46,7 @@ from greenloc.experiments.peers import Peers, fit_peers
 from greenloc.experiments.runner import run_tasks
 from greenloc.experiments.store import ResultStore, input_fingerprint
 from greenloc.hmm import GaussianHMM
+from greenloc.home.stream import SequenceStream, StreamSequence, cut_plays
 from greenloc.localiser import (
     AdaptiveLocaliser,
     StartingModel,
@@ -578,7 +573,7 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
     already loaded by :func:`load_study` for these configs (so that a caller can
     check them before writing anything else).
     """
-    from greenloc.plots import write_validation_report
+    from greenloc.reports import write_validation_report
 
     out = Path(out_dir)
     study = loaded if loaded is not None else load_study(root, configs)
@@ -617,7 +612,7 @@ def method_comparison(records_by_method: Mapping[str, pd.DataFrame]) -> pd.DataF
     Reinforced model (RSS only) over the whole stream and its last quarter, the share of
     the headroom closed over the whole stream with its standard error, and the
     dependence."""
-    from greenloc.plots.stats import headroom_share
+    from greenloc.reports.stats import headroom_share
 
     rows = []
     for method, records in records_by_method.items():

@@ -28,9 +28,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from greenloc.datasets.deployment import Deployment
 from greenloc.energy import EnergyModel, oracle_energy_j
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
 from greenloc.live.adapters import Inbox
 from greenloc.live.config import SAFE_STATES, LiveConfig, camera_oracles
 from greenloc.live.stats import Stats

@@ -37,8 +37,8 @@ from numpy.typing import NDArray
 
 from greenloc.atomic import write_with
 from greenloc.controller import S1, Settings, warm_up
-from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.tracking import Sink, Tracking
 from greenloc.live.windowing import OracleTracker, PlayData, PlayGrid, RssSums, assemble_play

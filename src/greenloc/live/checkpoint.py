@@ -35,9 +35,9 @@ from pathlib import Path
 from typing import Any
 
 from greenloc.atomic import check_not_an_input, check_output_dir, write_text
-from greenloc.datasets.deployment import DEPLOYMENT_FILE, Deployment
-from greenloc.datasets.folder import RSS_FILE
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import DEPLOYMENT_FILE, Deployment
+from greenloc.home.folder import RSS_FILE
 from greenloc.live.device import DeviceTrack
 from greenloc.localiser import (
     MODEL_INFO_FILE,

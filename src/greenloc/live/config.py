@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from greenloc.datasets.deployment import TOPIC_WILDCARDS, Deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import TOPIC_WILDCARDS, Deployment
 
 SAFE_STATES = ("on", "off", "leave")
 """A switch's state on stop (``[live] safe_state``), in order of precedence."""

@@ -28,8 +28,8 @@ from numpy.typing import NDArray
 
 from greenloc.agents import TabularAgent
 from greenloc.controller import MODE_NAMES, S1, Controller, ControllerSettings, sensing_step
-from greenloc.datasets.windows import Windows, interval_counts
 from greenloc.errors import GreenlocError
+from greenloc.home.windows import Windows, interval_counts
 from greenloc.live.windowing import PlayData, RssSums
 from greenloc.localiser import AdaptiveLocaliser, LocaliserState, OnlineEstimate
 from greenloc.observations import NO_LABEL

@@ -23,8 +23,8 @@ from typing import Any
 from numpy.typing import NDArray
 
 from greenloc.controller import ControllerSettings
-from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
 from greenloc.live.actuators import Booking, Switchboard
 from greenloc.live.adapters import Inbox
 from greenloc.live.adapters.teach import KIND as TEACH

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from greenloc.datasets.deployment import read_deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import read_deployment
 from greenloc.live.bootstrap import BOOTSTRAP_FILE
 from greenloc.live.checkpoint import DEVICES_DIR, StateDir, safe_name
 from greenloc.live.config import LiveConfig, check_device_pattern, live_config

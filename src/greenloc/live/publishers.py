@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from greenloc.datasets.deployment import Deployment
+from greenloc.home.deployment import Deployment
 from greenloc.live.checkpoint import CheckpointWriter, StateDir
 from greenloc.live.config import LiveConfig
 from greenloc.live.device import WindowEstimate

@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from greenloc.datasets.deployment import Deployment, read_deployment
-from greenloc.datasets.folder import read_tables, recording_windows, window_tables
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment, read_deployment
+from greenloc.home.folder import read_tables, recording_windows, window_tables
 from greenloc.live.actuators import build_switches, check_own_topics
 from greenloc.live.adapters import (
     binary_sensor,

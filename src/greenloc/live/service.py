@@ -35,8 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.controller import Settings, read_settings, start_from, warm_up
-from greenloc.datasets.deployment import Deployment, read_deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment, read_deployment
 from greenloc.live.actuators import build_switches, check_own_topics
 from greenloc.live.adapters import Inbox
 from greenloc.live.bootstrap import (

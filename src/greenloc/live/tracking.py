@@ -17,8 +17,8 @@ from typing import Any, Protocol
 from numpy.typing import NDArray
 
 from greenloc.controller import ControllerSettings
-from greenloc.datasets.deployment import Deployment
 from greenloc.energy import deployment_energy_model
+from greenloc.home.deployment import Deployment
 from greenloc.live.actuators import Booking, share_energy
 from greenloc.live.device import DeviceTrack, WindowEstimate
 from greenloc.live.messages import (

@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.datasets.deployment import Deployment
-from greenloc.datasets.recording import combine_sensors
-from greenloc.datasets.windows import Windows, interval_counts, weak_windows
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
+from greenloc.home.recording import combine_sensors
+from greenloc.home.windows import Windows, interval_counts, weak_windows
 from greenloc.live.messages import HardDetection, WeakState
 from greenloc.observations import NO_LABEL, weak_evidence
 
@@ -254,7 +254,7 @@ def assemble_play(deployment: Deployment, grid: PlayGrid, play: int, sums: RssSu
     Hard oracles: each labels with its location every window one of its
     detections overlaps; cameras disagreeing in a window are settled by their
     number of detections there. Weak oracles: the location active longest in the
-    window. Both combined by :func:`greenloc.datasets.recording.combine_sensors`, the
+    window. Both combined by :func:`greenloc.home.recording.combine_sensors`, the
     rule a recording's reader uses.
     """
     win = grid.play_windows_of(play)

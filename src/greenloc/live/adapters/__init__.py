@@ -28,8 +28,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from greenloc.datasets.deployment import Deployment
 from greenloc.errors import GreenlocError
+from greenloc.home.deployment import Deployment
 from greenloc.live.adapters import (
     binary_sensor,
     espresense,

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from greenloc.datasets.deployment import Deployment
-from greenloc.datasets.folder import RSS_MAX_DBM, RSS_MIN_DBM
+from greenloc.home.deployment import Deployment
+from greenloc.home.folder import RSS_MAX_DBM, RSS_MIN_DBM
 from greenloc.live.config import LiveConfig, node_names
 from greenloc.live.messages import (
     Clock,

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from greenloc.datasets.deployment import Deployment
+from greenloc.home.deployment import Deployment
 from greenloc.live.config import LiveConfig, camera_names
 from greenloc.live.messages import (
     Clock,

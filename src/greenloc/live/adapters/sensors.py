@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from greenloc.datasets.deployment import Deployment
+from greenloc.home.deployment import Deployment
 from greenloc.live.messages import Clock, Reject
 from greenloc.live.topics import Template
 

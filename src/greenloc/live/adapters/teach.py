@@ -30,7 +30,7 @@ import json
 from collections import deque
 from typing import Any
 
-from greenloc.datasets.deployment import Deployment
+from greenloc.home.deployment import Deployment
 from greenloc.live.config import LiveConfig
 from greenloc.live.messages import (
     Clock,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from greenloc.datasets.deployment import Deployment
+from greenloc.home.deployment import Deployment
 from greenloc.live.adapters.sensors import NamedSensors
 from greenloc.live.config import LiveConfig
 from greenloc.live.messages import (

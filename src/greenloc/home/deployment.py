@@ -1,0 +1,906 @@
+"""A deployment: its locations, access points, oracle sensors and timing.
+
+One file describes a deployment: ``deployment.toml``, with a versioned schema
+(``schema_version = 1``). This module is the only reader and writer of that
+file; every key, type, unit and default is in ``docs/format.md``. A
+:class:`Deployment` checks itself when built, so one built in Python obeys the
+same rules as one read from a file.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+import os
+import re
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import InitVar, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+from numpy.typing import NDArray
+
+from greenloc.atomic import write_text
+from greenloc.energy import ACTUATOR_TYPES
+from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
+from greenloc.errors import GreenlocError
+from greenloc.home.recording import House
+from greenloc.ranges import Interval, Key
+
+FloatArray = NDArray[np.float64]
+
+SCHEMA_VERSION = 1
+"""The schema version this greenloc writes."""
+SUPPORTED_SCHEMA_VERSIONS = (1,)
+"""The schema versions this greenloc reads."""
+DEPLOYMENT_FILE = "deployment.toml"
+"""The file name of a deployment description inside a deployment folder."""
+ORACLE_KINDS = ("hard", "weak")
+"""``hard``: labels a window with its location (a camera, say); ``weak``: evidence for
+re-estimation only (a motion sensor, a door contact, ...)."""
+SENSOR_TYPES = ENERGY_SENSOR_TYPES
+"""The physical sensor types an oracle may be (``Oracle.sensor``): those with default
+power figures in ``greenloc.energy.SENSOR_DEFAULTS``, the one list a new type is added
+to. ``"camera"``: a camera with its person detector; ``"pir"``: a passive-infrared
+motion sensor; ``"door"``: a door or window contact sensor."""
+DEFAULT_SENSOR = {"hard": "camera", "weak": "pir"}
+"""The sensor type of an oracle that gives none, by its kind."""
+
+_TOP_KEYS = ("schema_version", "name", "timing", "locations", "access_points", "oracles",
+             "controller", "method", "live")
+_LOCATION_KEYS = ("name", "x", "y", "z", "floor")
+_AP_KEYS = ("name", "position")
+_ORACLE_KEYS = ("name", "kind", "sensor", "covers", "active_w", "standby_w", "switch_on_j",
+                "actuator")
+_POWER_KEYS = ("active_w", "standby_w", "switch_on_j")
+_TIMING_KEYS = ("window_seconds", "play_seconds")
+_FORBIDDEN_IN_NAMES = re.compile(r'[,"\r\n]')
+_RESERVED_AP_NAMES = ("t",)
+_PLAY_TOL = 1e-9
+COORD_LIMIT_M = 1e5
+"""Largest magnitude of a coordinate (a location's point, an AP's position), in metres:
+100 km, beyond any house, far below an overflow of the distances."""
+POWER_LIMITS = {"active_w": 1e4, "standby_w": 1e4, "switch_on_j": 1e7}
+"""Largest power figures of an oracle (10 kW on or off, 10 MJ per switch-on): beyond
+any sensor, far below an overflow of the energy sums."""
+
+
+# ----------------------------------------------------------------------------- timing
+
+TIMING_RANGES: dict[str, Key] = {
+    "window_seconds": Key(float, Interval(0.1, 600.0)),
+    "play_seconds": Key(float, Interval(0.1, 86_400.0)),
+}
+"""Ranges of the window and play lengths (a deployment's ``[timing]`` and the studies'
+configs)."""
+
+
+def play_windows(play_seconds: float, window_seconds: float) -> int:
+    """Windows per play: ``play_seconds / window_seconds``, which must be a whole
+    number >= 1 (to a relative 1e-9, for decimal fractions such as 0.1 s).
+
+    The one play-length rule of greenloc: a deployment's ``[timing]`` and every
+    config with a play and a window length go through it.
+
+    Raises
+    ------
+    GreenlocError
+        When a length is not a finite number > 0, or a play is not a whole
+        number of windows: ``play_seconds 61.5 is not a whole number of windows
+        of 1.0 s (61.5 windows)``.
+    """
+    for key, value in (("play_seconds", play_seconds), ("window_seconds", window_seconds)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                or not (math.isfinite(value) and value > 0):
+            raise GreenlocError(f"{key} must be a number of seconds > 0, got {value!r}")
+    ratio = float(play_seconds) / float(window_seconds)
+    if ratio < 1 - _PLAY_TOL or abs(ratio - round(ratio)) > _PLAY_TOL * max(1.0, ratio):
+        shorter = "; a play needs at least one" if ratio < 1 else ""
+        raise GreenlocError(
+            f"play_seconds {float(play_seconds)!r} is not a whole number of windows of "
+            f"{float(window_seconds)!r} s ({ratio:.6g} windows{shorter})")
+    return round(ratio)
+
+
+
+# ----------------------------------------------------------------------------- actuators
+
+SWITCH_KEYS = ("command_topic", "payload_on", "payload_off", "state_topic", "state_on",
+               "state_off", "state_key")
+"""The keys of an MQTT switch (``actuator = { type = "switch", ... }``)."""
+SWITCH_PRESETS: dict[str, Callable[[str], dict[str, str]]] = {
+    "tasmota": lambda device: {
+        "command_topic": f"cmnd/{device}/POWER", "payload_on": "ON", "payload_off": "OFF",
+        "state_topic": f"stat/{device}/POWER", "state_on": "ON", "state_off": "OFF",
+        "state_key": ""},
+    "zigbee2mqtt": lambda device: {
+        "command_topic": f"zigbee2mqtt/{device}/set", "payload_on": '{"state": "ON"}',
+        "payload_off": '{"state": "OFF"}', "state_topic": f"zigbee2mqtt/{device}",
+        "state_on": "ON", "state_off": "OFF", "state_key": "state"},
+}
+"""MQTT switches by their firmware's conventions, from the device's topic name: a Tasmota
+plug (``cmnd/<device>/POWER`` with ``ON``/``OFF``, its state on ``stat/<device>/POWER``)
+and a Zigbee2MQTT plug (``zigbee2mqtt/<device>/set`` with ``{"state": "ON"}``, its state
+the ``state`` of the JSON on ``zigbee2mqtt/<device>``)."""
+TOPIC_WILDCARDS = re.compile(r"[+#\x00]")
+"""What an MQTT topic name (not a filter) must not hold: its wildcards and NUL."""
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """How an oracle is switched on and off (``actuator`` of an ``[[oracles]]`` entry).
+
+    Attributes
+    ----------
+    type : {"frigate_detect", "frigate_camera", "switch", "never"}
+        ``frigate_detect``: the object detection of the oracle's Frigate camera
+        (``frigate/<camera>/detect/set``, confirmed by ``.../detect/state``): off, only the
+        detector's inference stops. ``frigate_camera``: Frigate's whole processing of the
+        camera (``frigate/<camera>/enabled/set`` and ``.../enabled/state``): off, its
+        decoding and detection stop. ``switch``: an MQTT switch (a smart plug) that powers
+        the whole camera or sensor: the topics and payloads below. ``never``: not switched,
+        always on (its energy is fixed).
+    command_topic, payload_on, payload_off : str
+        A switch's command topic and the payloads that turn it on and off.
+    state_topic, state_on, state_off : str
+        The topic on which the switch reports its state, and the states on and off.
+    state_key : str
+        The key of the state in a JSON state payload (``""``: the whole payload is the
+        state).
+    """
+
+    type: str = "never"
+    command_topic: str = ""
+    payload_on: str = ""
+    payload_off: str = ""
+    state_topic: str = ""
+    state_on: str = ""
+    state_off: str = ""
+    state_key: str = ""
+
+    def to_toml(self) -> str | dict[str, str]:
+        """The value of ``actuator`` in ``deployment.toml``."""
+        if self.type != "switch":
+            return self.type
+        return {"type": "switch", **{k: getattr(self, k) for k in SWITCH_KEYS}}
+
+
+def default_actuator(kind: str, sensor: str) -> Actuator:
+    """The actuator of an oracle that names none: a hard camera's Frigate detection (what
+    the live service always switched), ``never`` for the others (a PIR or a door contact
+    the service cannot switch)."""
+    return Actuator("frigate_detect" if (kind, sensor) == ("hard", "camera") else "never")
+
+
+def check_actuator(actuator: Actuator, kind: str, sensor: str, where: str) -> None:
+    """The rules of an oracle's actuator (``where`` names the entry and its key)."""
+    if actuator.type not in ACTUATOR_TYPES:
+        raise GreenlocError(f"{where}: actuator type must be one of "
+                            f"{', '.join(map(repr, ACTUATOR_TYPES))} (or a switch preset "
+                            f"{', '.join(map(repr, SWITCH_PRESETS))}), got {actuator.type!r}")
+    if actuator.type.startswith("frigate_") and (kind, sensor) != ("hard", "camera"):
+        raise GreenlocError(f"{where}: {actuator.type!r} switches a Frigate camera; this oracle "
+                            f"is a {kind} {sensor}: use 'switch' (a plug) or 'never'")
+    if sensor == "door" and actuator.type != "never":
+        raise GreenlocError(f"{where}: a door contact runs on its battery and cannot be "
+                            "switched: actuator must be 'never'")
+    if actuator.type != "switch":
+        if any(getattr(actuator, k) for k in SWITCH_KEYS):
+            raise GreenlocError(f"{where}: {', '.join(SWITCH_KEYS)} belong to a 'switch' "
+                                f"actuator, not to {actuator.type!r}")
+        return
+    for key in SWITCH_KEYS:
+        value = getattr(actuator, key)
+        if not isinstance(value, str) or (not value and key != "state_key"):
+            raise GreenlocError(f"{where}: a switch needs {key} (a non-empty string), got "
+                                f"{value!r}")
+    for key in ("command_topic", "state_topic"):
+        if TOPIC_WILDCARDS.search(getattr(actuator, key)):
+            raise GreenlocError(f"{where}: {key} {getattr(actuator, key)!r} must be one MQTT "
+                                "topic, without '+', '#' or NUL")
+    if actuator.command_topic == actuator.state_topic:
+        raise GreenlocError(f"{where}: command_topic and state_topic are both "
+                            f"{actuator.command_topic!r}; the service would take its own "
+                            "command for the switch's confirmation")
+    if actuator.payload_on == actuator.payload_off or actuator.state_on == actuator.state_off:
+        raise GreenlocError(f"{where}: a switch's on and off payloads (and states) must differ")
+
+
+def _actuator(value: object, where: str) -> Actuator:
+    """An ``actuator`` value of ``deployment.toml``: a type name, or a table."""
+    if isinstance(value, str):
+        if value in SWITCH_PRESETS or value == "switch":
+            raise GreenlocError(f"{where}: {value!r} needs its device: write actuator = "
+                                f"{{ type = {value!r}, "
+                                + ("device = \"<plug>\" }" if value != "switch"
+                                   else ", ".join(f"{k} = ..." for k in SWITCH_KEYS) + " }"))
+        return Actuator(value)
+    if not isinstance(value, dict):
+        raise GreenlocError(f"{where}: actuator must be a type name or a table, got {value!r}")
+    table = dict(value)
+    kind = table.pop("type", None)
+    if not isinstance(kind, str):
+        raise GreenlocError(f"{where}: actuator needs a type (a name), got {kind!r}")
+    if kind in SWITCH_PRESETS:
+        device = table.pop("device", None)
+        if table:
+            raise GreenlocError(f"{where}: unknown key(s) {', '.join(sorted(table))}; a "
+                                f"{kind} switch takes type and device")
+        if not isinstance(device, str) or not device or "/" in device \
+                or TOPIC_WILDCARDS.search(device):
+            raise GreenlocError(f"{where}: device must be the {kind} device's topic name (one "
+                                f"topic level), got {device!r}")
+        return Actuator("switch", **SWITCH_PRESETS[kind](device))
+    if kind != "switch":
+        if table:
+            raise GreenlocError(f"{where}: actuator {kind!r} takes no other key, got "
+                                f"{', '.join(sorted(table))}")
+        return Actuator(kind)
+    unknown = sorted(set(table) - set(SWITCH_KEYS))
+    if unknown:
+        raise GreenlocError(f"{where}: unknown key(s) {', '.join(unknown)}; a switch takes "
+                            f"type, {', '.join(SWITCH_KEYS)}")
+    return Actuator("switch", **{k: table.get(k, "") for k in SWITCH_KEYS})
+
+
+# ----------------------------------------------------------------------------- parts
+
+
+@dataclass(frozen=True)
+class Oracle:
+    """An oracle sensor of the deployment.
+
+    Attributes
+    ----------
+    name : str
+        Sensor name, as in the ``sensor`` column of ``oracles.csv``.
+    kind : {"hard", "weak"}
+        ``"hard"``: a detection labels the window with its location.
+        ``"weak"``: evidence for re-estimation only, never for inference.
+    covers : tuple of str
+        The locations the sensor can report (one for a hard oracle).
+    active_w, standby_w : float or None
+        Power drawn when on and when off (standby), in watts; None if not given.
+    switch_on_j : float or None
+        Energy of one switch-on in joules; None if not given.
+    sensor : {"camera", "pir", "door"}
+        The physical sensor type (:data:`SENSOR_TYPES`), which brings the
+        default power figures; ``""`` (the default) stands for the type of its
+        kind (:data:`DEFAULT_SENSOR`: a camera for a hard oracle, a PIR for a
+        weak one) and is replaced by it.
+    actuator : Actuator or None
+        How the sensor is switched; None (the default) stands for the default of its kind
+        and type (:func:`default_actuator`) and is replaced by it. Its type chooses which
+        part of the sensor's power switching it off cuts (``greenloc.energy``).
+    """
+
+    name: str
+    kind: str
+    covers: tuple[str, ...]
+    active_w: float | None = None
+    standby_w: float | None = None
+    switch_on_j: float | None = None
+    sensor: str = ""
+    actuator: Actuator | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.covers, str):
+            raise GreenlocError(f"oracle {self.name!r}: covers must be a sequence of location "
+                                f"names, not the string {self.covers!r}")
+        object.__setattr__(self, "covers", tuple(self.covers))
+        if self.sensor == "" and self.kind in DEFAULT_SENSOR:
+            object.__setattr__(self, "sensor", DEFAULT_SENSOR[self.kind])
+        if self.actuator is None:
+            object.__setattr__(self, "actuator", default_actuator(self.kind, self.sensor))
+
+    @property
+    def actuator_type(self) -> str:
+        """How the sensor is switched (:attr:`Actuator.type`)."""
+        assert self.actuator is not None
+        return self.actuator.type
+
+    @property
+    def is_hard(self) -> bool:
+        """Whether the sensor is a hard oracle."""
+        return self.kind == "hard"
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Window and play lengths.
+
+    Attributes
+    ----------
+    window_seconds : float, default 1.0
+        Length of one window (one HMM step) in seconds.
+    play_seconds : float, default 60.0
+        Length of one play (one decision of the controller) in seconds; a whole
+        number of windows.
+    """
+
+    window_seconds: float = 1.0
+    play_seconds: float = 60.0
+
+    def __post_init__(self) -> None:
+        try:
+            for key, spec in TIMING_RANGES.items():
+                object.__setattr__(self, key, spec.check(key, getattr(self, key)))
+            play_windows(self.play_seconds, self.window_seconds)
+        except GreenlocError as exc:
+            raise GreenlocError(f"timing: {exc}") from None
+
+    @property
+    def play_windows(self) -> int:
+        """Windows per play (:func:`play_windows`)."""
+        return play_windows(self.play_seconds, self.window_seconds)
+
+
+# ----------------------------------------------------------------------------- where
+
+
+class _Locator:
+    """Prefixes of error messages: the file and, when it can be found, the line."""
+
+    _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.-]+)\s*\]\]?\s*(#.*)?$")
+
+    def __init__(self, source: str, text: str | None) -> None:
+        self.source = source
+        self._headers: list[tuple[str, bool, int]] = []  # (name, is array, 0-based line)
+        self._lines = text.splitlines() if text is not None else []
+        for i, line in enumerate(self._lines):
+            m = self._HEADER.match(line)
+            if m:
+                self._headers.append((m.group(2), m.group(1) == "[[", i))
+
+    def _section(self, table: str | None, index: int | None) -> tuple[int, int] | None:
+        """0-based line range [first, stop) of a section (the top level for None)."""
+        if not self._lines:
+            return None
+        starts = [line for _, _, line in self._headers]
+        if table is None:
+            return 0, starts[0] if starts else len(self._lines)
+        if index is None:
+            found = [k for k, (n, arr, _) in enumerate(self._headers) if n == table and not arr]
+            if len(found) != 1:
+                return None
+            k = found[0]
+        else:
+            found = [k for k, (n, arr, _) in enumerate(self._headers) if n == table and arr]
+            if index >= len(found):
+                return None
+            k = found[index]
+        stop = starts[k + 1] if k + 1 < len(starts) else len(self._lines)
+        return starts[k], stop
+
+    def line_of(self, table: str | None, index: int | None = None,
+                key: str | None = None) -> int | None:
+        """1-based line of a key, else of the section header, if it can be found."""
+        span = self._section(table, index)
+        if span is None:
+            return None
+        first, stop = span
+        if key is not None:
+            pattern = re.compile(rf"^\s*{re.escape(key)}\s*=")
+            for i in range(first, stop):
+                if pattern.match(self._lines[i]):
+                    return i + 1
+            if table is None:  # a top-level key written as a [table] or [[table]] header
+                for name, _, line in self._headers:
+                    if name == key:
+                        return line + 1
+        return first + 1 if table is not None else None
+
+    def __call__(self, table: str | None, index: int | None = None, key: str | None = None,
+                 label: str | None = None, *, short: bool = False) -> str:
+        line = self.line_of(table, index, key)
+        parts = [] if short else [self.source]
+        if line is not None:
+            parts.append(f"line {line}")
+        if table is not None:
+            parts.append(_section_name(table, index, label))
+        return ": ".join(parts)
+
+
+def _section_name(table: str, index: int | None, label: str | None) -> str:
+    if index is None:
+        return f"[{table}]"
+    return f"[[{table}]] {label!r}" if label else f"[[{table}]] entry {index + 1}"
+
+
+Where = Callable[..., str]
+
+
+# ----------------------------------------------------------------------------- values
+
+
+def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], where: Where,
+                section: str | None, index: int | None = None, label: str | None = None) -> None:
+    unknown = [k for k in table if k not in allowed]
+    if unknown:
+        raise GreenlocError(
+            f"{where(section, index, unknown[0], label)}: unknown key(s) "
+            f"{', '.join(map(repr, unknown))}; valid keys: {', '.join(allowed)}")
+
+
+def _check_name(value: object, where: str, what: str) -> str:
+    """A name usable as a CSV field and column: non-empty text, no comma, quote or
+    line break, no surrounding spaces."""
+    if not isinstance(value, str) or not value:
+        raise GreenlocError(f"{where}: {what} must be a non-empty string, got {value!r}")
+    if value != value.strip() or _FORBIDDEN_IN_NAMES.search(value):
+        raise GreenlocError(
+            f"{where}: {what} {value!r} must not start or end with spaces nor hold a comma, "
+            "a double quote or a line break (it is written into CSV files)")
+    return value
+
+
+def _number(value: object, where: str, what: str, *, minimum: float | None = None,
+            limit: float | None = None) -> float:
+    """A finite number, >= ``minimum`` and of magnitude <= ``limit`` when given."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise GreenlocError(f"{where}: {what} must be a finite number, got {value!r}")
+    if minimum is not None and value < minimum:
+        raise GreenlocError(f"{where}: {what} must be >= {minimum}, got {value!r}")
+    if limit is not None and abs(value) > limit:
+        low = f"{minimum:g}" if minimum is not None else f"-{limit:g}"
+        raise GreenlocError(f"{where}: {what} must be in [{low}, {limit:g}], got {value!r}")
+    return float(value)
+
+
+def _table(doc: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise GreenlocError(f"{where}: {key} must be a table ([{key}]), "
+                            f"got {type(value).__name__}")
+    return value
+
+
+def _entries(doc: Mapping[str, Any], key: str, where: str, *, required: bool
+             ) -> list[dict[str, Any]]:
+    value = doc.get(key)
+    if value is None:
+        if required:
+            raise GreenlocError(f"{where}: no [[{key}]] entry; a deployment needs at least one")
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise GreenlocError(f"{where}: {key} must be an array of tables ([[{key}]] entries)")
+    return value
+
+
+# ----------------------------------------------------------------------------- deployment
+
+
+@dataclass(frozen=True, eq=False)
+class Deployment:
+    """A deployment: where its locations and access points are, and its oracles.
+
+    Attributes
+    ----------
+    name : str
+        Name of the deployment.
+    locations : tuple of str
+        Location names in state order: state ``i`` of every model and label
+        array is ``locations[i]``.
+    coords_m : ndarray (N, 3)
+        (x, y, z) of each location in metres, one frame for every floor.
+    floors : tuple of str
+        Floor of each location, ``""`` where not given.
+    ap_names : tuple of str
+        Access point names, in the column order of every recording's RSS.
+    ap_positions_m : tuple of (tuple of 3 floats or None)
+        (x, y, z) of each access point in metres, None where not given.
+    oracles : tuple of Oracle
+        The oracle sensors, hard and weak.
+    timing : Timing
+        Window and play lengths.
+    controller : dict
+        The ``[controller]`` table as read (checked by the controller's own code).
+    method : dict
+        The ``[method]`` table as read: the update method's own options (checked by
+        the controller's settings).
+    live : dict
+        The ``[live]`` table as read (checked by the live service).
+    """
+
+    name: str
+    locations: tuple[str, ...]
+    coords_m: FloatArray
+    floors: tuple[str, ...] = ()
+    ap_names: tuple[str, ...] = ()
+    ap_positions_m: tuple[tuple[float, float, float] | None, ...] = ()
+    oracles: tuple[Oracle, ...] = ()
+    timing: Timing = field(default_factory=Timing)
+    controller: dict[str, Any] = field(default_factory=dict)
+    method: dict[str, Any] = field(default_factory=dict)
+    live: dict[str, Any] = field(default_factory=dict)
+    _where: InitVar[Where | None] = None
+
+    def __post_init__(self, _where: Where | None) -> None:
+        set_ = object.__setattr__
+        set_(self, "locations", tuple(self.locations))
+        set_(self, "ap_names", tuple(self.ap_names))
+        set_(self, "oracles", tuple(self.oracles))
+        n, m = len(self.locations), len(self.ap_names)
+        set_(self, "floors", tuple(self.floors) if self.floors else ("",) * n)
+        set_(self, "ap_positions_m", tuple(self.ap_positions_m) or (None,) * m)
+        _check_deployment(self, _where if _where is not None else _plain_where(self.name))
+        coords = np.array(self.coords_m, dtype=np.float64)
+        if coords.shape != (n, 3) or not np.isfinite(coords).all():
+            raise GreenlocError(f"deployment {self.name!r}: coords_m must be finite with shape "
+                                f"({n}, 3), got {coords.shape}")
+        if (np.abs(coords) > COORD_LIMIT_M).any():
+            raise GreenlocError(f"deployment {self.name!r}: coords_m must be within "
+                                f"+-{COORD_LIMIT_M:g} m")
+        coords.setflags(write=False)
+        set_(self, "coords_m", coords)
+        for key in ("controller", "method", "live"):
+            value = getattr(self, key)
+            if not isinstance(value, dict):
+                raise GreenlocError(f"deployment {self.name!r}: {key} must be a dict, "
+                                    f"got {type(value).__name__}")
+            set_(self, key, copy.deepcopy(value))
+        hard = {o.name: o.covers[0] for o in self.oracles if o.is_hard}
+        set_(self, "_house", House(
+            name=self.name, locations=self.locations, centroids_m=self.coords_m,
+            oracle_locations=hard, ap_names=self.ap_names,
+            floors=self.floors if any(self.floors) else ()))
+
+    # ------------------------------------------------------------ views
+    @property
+    def house(self) -> House:
+        """The :class:`House` of the deployment (hard oracles -> their location)."""
+        house: House = self._house  # type: ignore[attr-defined]
+        return house
+
+    @property
+    def n_locations(self) -> int:
+        """Number of locations N."""
+        return len(self.locations)
+
+    @property
+    def oracle_info(self) -> list[tuple[str, str, tuple[str, ...]]]:
+        """``(name, kind, covers)`` of each oracle, in file order: what a model folder
+        records of them (``greenloc.localiser.load_model_folder``'s ``oracles``)."""
+        return [(o.name, o.kind, tuple(o.covers)) for o in self.oracles]
+
+    def never_switching(self, names: Sequence[str]) -> Deployment:
+        """The deployment with the oracles ``names`` never switched (actuator ``never``:
+        on all the time, their energy booked so), as the live service keeps those of
+        ``[live] exclude``."""
+        unknown = sorted(set(names) - {o.name for o in self.oracles})
+        if unknown:
+            raise GreenlocError(f"deployment {self.name!r} has no oracle(s) "
+                                f"{', '.join(unknown)} to keep on")
+        return replace(self, oracles=tuple(replace(o, actuator=Actuator("never"))
+                                           if o.name in names else o for o in self.oracles))
+
+    @property
+    def hard_oracles(self) -> tuple[Oracle, ...]:
+        """The hard oracles (their detections label windows), in file order."""
+        return tuple(o for o in self.oracles if o.is_hard)
+
+    @property
+    def weak_oracles(self) -> tuple[Oracle, ...]:
+        """The weak oracles (evidence for re-estimation only), in file order."""
+        return tuple(o for o in self.oracles if not o.is_hard)
+
+    def oracle(self, name: str) -> Oracle:
+        """The oracle called ``name`` (the message lists the valid ones)."""
+        for o in self.oracles:
+            if o.name == name:
+                return o
+        raise GreenlocError(f"deployment {self.name!r} has no oracle {name!r}; oracles: "
+                            f"{', '.join(o.name for o in self.oracles) or '(none)'}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML document of the deployment (what :func:`write_deployment` writes)."""
+        doc: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "name": self.name,
+                               "timing": {"window_seconds": self.timing.window_seconds,
+                                          "play_seconds": self.timing.play_seconds}}
+        locs = []
+        for name, xyz, floor in zip(self.locations, self.coords_m.tolist(), self.floors,
+                                    strict=True):
+            entry: dict[str, Any] = {"name": name, "x": xyz[0], "y": xyz[1], "z": xyz[2]}
+            if floor:
+                entry["floor"] = floor
+            locs.append(entry)
+        doc["locations"] = locs
+        aps = []
+        for name, pos in zip(self.ap_names, self.ap_positions_m, strict=True):
+            entry = {"name": name}
+            if pos is not None:
+                entry["position"] = list(pos)
+            aps.append(entry)
+        doc["access_points"] = aps
+        if self.oracles:
+            doc["oracles"] = [
+                {"name": o.name, "kind": o.kind, "sensor": o.sensor, "covers": list(o.covers),
+                 **{k: getattr(o, k) for k in _POWER_KEYS if getattr(o, k) is not None},
+                 **({} if o.actuator == default_actuator(o.kind, o.sensor) or o.actuator is None
+                    else {"actuator": o.actuator.to_toml()})}
+                for o in self.oracles]
+        if self.controller:
+            doc["controller"] = copy.deepcopy(self.controller)
+        if self.method:
+            doc["method"] = copy.deepcopy(self.method)
+        if self.live:
+            doc["live"] = copy.deepcopy(self.live)
+        return doc
+
+
+def _plain_where(name: str) -> Where:
+    def where(table: str | None, index: int | None = None, key: str | None = None,
+              label: str | None = None, *, short: bool = False) -> str:
+        parts = [] if short else [f"deployment {name!r}"]
+        if table is not None:
+            parts.append(_section_name(table, index, label))
+        return ": ".join(parts)
+    return where
+
+
+def _unique(names: Sequence[str], table: str, where: Where) -> None:
+    seen: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if name in seen:
+            first = where(table, seen[name], "name", short=True)
+            raise GreenlocError(
+                f"{where(table, i, 'name')}: name {name!r} is used twice (also by {first}); "
+                f"{table} names must be unique")
+        seen[name] = i
+
+
+def _check_deployment(d: Deployment, where: Where) -> None:
+    """The rules that tie the parts of a deployment together."""
+    _check_name(d.name, where(None, key="name"), "name")
+    if not d.locations:
+        raise GreenlocError(f"{where(None)}: no location; a deployment needs at least one "
+                            "[[locations]] entry")
+    if not d.ap_names:
+        raise GreenlocError(f"{where(None)}: no access point; a deployment needs at least one "
+                            "[[access_points]] entry")
+    for i, name in enumerate(d.locations):
+        _check_name(name, where("locations", i, "name"), "location name")
+    for i, name in enumerate(d.ap_names):
+        _check_name(name, where("access_points", i, "name"), "access point name")
+        if name in _RESERVED_AP_NAMES:
+            raise GreenlocError(f"{where('access_points', i, 'name')}: {name!r} cannot name an "
+                                "access point (it is the time column of rss.csv)")
+    for i, o in enumerate(d.oracles):
+        _check_name(o.name, where("oracles", i, "name"), "oracle name")
+    if len(d.floors) != len(d.locations) or not all(isinstance(f, str) for f in d.floors):
+        raise GreenlocError(f"{where(None)}: floors must list one floor name (text, \"\" for "
+                            "none) per location")
+    if len(d.ap_positions_m) != len(d.ap_names):
+        raise GreenlocError(f"{where(None)}: ap_positions_m must list one position (or None) "
+                            "per access point")
+    for i, pos in enumerate(d.ap_positions_m):
+        if pos is not None and (len(pos) != 3 or not all(
+                isinstance(v, float) and math.isfinite(v) for v in pos)):
+            raise GreenlocError(f"{where('access_points', i, 'position')}: position must be "
+                                f"three finite floats (x, y, z in metres), got {pos!r}")
+        for v in pos or ():
+            _number(v, where("access_points", i, "position"), "position (metres)",
+                    limit=COORD_LIMIT_M)
+    _unique(d.locations, "locations", where)
+    _unique(d.ap_names, "access_points", where)
+    _unique([o.name for o in d.oracles], "oracles", where)
+    known = set(d.locations)
+    for i, o in enumerate(d.oracles):
+        at = where("oracles", i, "kind", o.name)
+        if o.kind not in ORACLE_KINDS:
+            raise GreenlocError(f"{at}: kind must be one of {', '.join(map(repr, ORACLE_KINDS))}, "
+                                f"got {o.kind!r}")
+        if o.sensor not in SENSOR_TYPES:
+            raise GreenlocError(
+                f"{where('oracles', i, 'sensor', o.name)}: sensor must be one of "
+                f"{', '.join(map(repr, SENSOR_TYPES))} (the physical sensor type), "
+                f"got {o.sensor!r}")
+        at = where("oracles", i, "covers", o.name)
+        if not o.covers:
+            raise GreenlocError(f"{at}: covers must list at least one location")
+        unknown = [c for c in o.covers if c not in known]
+        if unknown:
+            raise GreenlocError(
+                f"{at}: covers unknown location(s) {', '.join(map(repr, unknown))}; "
+                f"locations: {', '.join(d.locations)}")
+        if len(set(o.covers)) != len(o.covers):
+            raise GreenlocError(f"{at}: covers lists a location twice: {list(o.covers)}")
+        if o.is_hard and len(o.covers) > 1:
+            raise GreenlocError(
+                f"{at}: a hard oracle labels a window with one location, but this one covers "
+                f"{len(o.covers)} ({', '.join(o.covers)}); describe it as one hard oracle per "
+                "location, or merge those locations into one")
+        for key in _POWER_KEYS:
+            value = getattr(o, key)
+            if value is not None:
+                _number(value, where("oracles", i, key, o.name), key, minimum=0.0,
+                        limit=POWER_LIMITS[key])
+        if not isinstance(o.actuator, Actuator):
+            raise GreenlocError(f"{where('oracles', i, 'actuator', o.name)}: actuator must be "
+                                f"an Actuator, got {o.actuator!r}")
+        check_actuator(o.actuator, o.kind, o.sensor, where("oracles", i, "actuator", o.name))
+
+
+def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
+                         text: str | None = None) -> Deployment:
+    """Check a parsed ``deployment.toml`` document and build its :class:`Deployment`.
+
+    Parameters
+    ----------
+    doc : mapping
+        The TOML document (as :mod:`tomllib` gives it).
+    source : str
+        What to name in messages (the file's path).
+    text : str, optional
+        The file's text, to name the line of a bad entry.
+
+    Raises
+    ------
+    GreenlocError
+        For an unknown or missing schema version, unknown keys, values of the
+        wrong type or range, duplicate names, oracles covering unknown
+        locations, and hard oracles covering several locations.
+    """
+    where: Where = _Locator(source, text)
+    _check_keys(doc, _TOP_KEYS, where, None)
+    if "schema_version" not in doc:
+        raise GreenlocError(f"{where(None)}: no schema_version; write schema_version = "
+                            f"{SCHEMA_VERSION} at the top of the file")
+    version = doc["schema_version"]
+    if isinstance(version, bool) or not isinstance(version, int) \
+            or version not in SUPPORTED_SCHEMA_VERSIONS:
+        raise GreenlocError(
+            f"{where(None, key='schema_version')}: schema_version {version!r} is not known to "
+            f"this greenloc (it reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))}); "
+            "use a greenloc that knows it, or write the file in a known version")
+    if "name" not in doc:
+        raise GreenlocError(f"{where(None)}: no name; give the deployment a name = \"...\"")
+
+    timing_doc = _table(doc, "timing", where("timing"))
+    _check_keys(timing_doc, _TIMING_KEYS, where, "timing")
+    timing_values = {k: _number(timing_doc[k], where("timing", key=k), k)
+                     for k in _TIMING_KEYS if k in timing_doc}
+    try:
+        timing = Timing(**timing_values)
+    except GreenlocError as exc:
+        raise GreenlocError(f"{where('timing')}: {str(exc).removeprefix('timing: ')}") from None
+
+    names: list[str] = []
+    coords: list[list[float]] = []
+    floors: list[str] = []
+    for i, entry in enumerate(_entries(doc, "locations", where(None), required=True)):
+        label = entry.get("name") if isinstance(entry.get("name"), str) else None
+        at = where("locations", i, None, label)
+        _check_keys(entry, _LOCATION_KEYS, where, "locations", i, label)
+        for key in ("name", "x", "y", "z"):
+            if key not in entry:
+                raise GreenlocError(f"{at}: missing key {key!r} (a location needs name, x, y "
+                                    "and z in metres)")
+        names.append(entry["name"])
+        coords.append([_number(entry[k], where("locations", i, k, label), f"{k} (metres)",
+                               limit=COORD_LIMIT_M) for k in ("x", "y", "z")])
+        floor = entry.get("floor", "")
+        if not isinstance(floor, str):
+            raise GreenlocError(f"{where('locations', i, 'floor', label)}: floor must be a "
+                                f"string, got {floor!r}")
+        floors.append(floor)
+
+    ap_names: list[str] = []
+    ap_positions: list[tuple[float, float, float] | None] = []
+    for i, entry in enumerate(_entries(doc, "access_points", where(None), required=True)):
+        label = entry.get("name") if isinstance(entry.get("name"), str) else None
+        at = where("access_points", i, None, label)
+        _check_keys(entry, _AP_KEYS, where, "access_points", i, label)
+        if "name" not in entry:
+            raise GreenlocError(f"{at}: missing key 'name'")
+        ap_names.append(entry["name"])
+        pos = entry.get("position")
+        if pos is None:
+            ap_positions.append(None)
+            continue
+        at = where("access_points", i, "position", label)
+        if not isinstance(pos, list) or len(pos) != 3:
+            raise GreenlocError(f"{at}: position must be [x, y, z] in metres, got {pos!r}")
+        x, y, z = (_number(v, at, "position (metres)", limit=COORD_LIMIT_M) for v in pos)
+        ap_positions.append((x, y, z))
+
+    oracles: list[Oracle] = []
+    for i, entry in enumerate(_entries(doc, "oracles", where(None), required=False)):
+        label = entry.get("name") if isinstance(entry.get("name"), str) else None
+        at = where("oracles", i, None, label)
+        _check_keys(entry, _ORACLE_KEYS, where, "oracles", i, label)
+        for key in ("name", "kind", "covers"):
+            if key not in entry:
+                raise GreenlocError(f"{at}: missing key {key!r} (an oracle needs name, kind "
+                                    "and covers)")
+        covers = entry["covers"]
+        if not isinstance(covers, list) or not all(isinstance(c, str) for c in covers):
+            raise GreenlocError(f"{where('oracles', i, 'covers', label)}: covers must be a list "
+                                f"of location names, got {covers!r}")
+        power = {k: _number(entry[k], where("oracles", i, k, label), k, minimum=0.0,
+                            limit=POWER_LIMITS[k]) for k in _POWER_KEYS if k in entry}
+        sensor = entry.get("sensor", "")
+        if not isinstance(sensor, str) or ("sensor" in entry and sensor == ""):
+            raise GreenlocError(
+                f"{where('oracles', i, 'sensor', label)}: sensor must be one of "
+                f"{', '.join(map(repr, SENSOR_TYPES))} (the physical sensor type), "
+                f"got {sensor!r}")
+        actuator = (_actuator(entry["actuator"], where("oracles", i, "actuator", label))
+                    if "actuator" in entry else None)
+        oracles.append(Oracle(name=entry["name"], kind=entry["kind"], covers=tuple(covers),
+                              sensor=sensor, actuator=actuator, **power))
+
+    controller = _table(doc, "controller", where(None))
+    method = _table(doc, "method", where(None))
+    live = _table(doc, "live", where(None))
+    return Deployment(
+        name=doc["name"], locations=tuple(names), coords_m=np.array(coords, dtype=np.float64),
+        floors=tuple(floors), ap_names=tuple(ap_names), ap_positions_m=tuple(ap_positions),
+        oracles=tuple(oracles), timing=timing, controller=controller, method=method, live=live,
+        _where=where)
+
+
+def deployment_path(path: str | os.PathLike[str]) -> Path:
+    """``path`` if it is a file, else ``path/deployment.toml``."""
+    p = Path(path)
+    return p / DEPLOYMENT_FILE if p.is_dir() else p
+
+
+def read_deployment(path: str | os.PathLike[str]) -> Deployment:
+    """Read and check a ``deployment.toml`` (or the one in the folder ``path``).
+
+    Raises
+    ------
+    GreenlocError
+        For a missing or unreadable file, TOML syntax errors and every rule of
+        :func:`deployment_from_dict`, naming the file and, where it can, the line.
+    """
+    p = deployment_path(path)
+    if not p.is_file():
+        raise GreenlocError(f"{p}: file not found (the deployment description)")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GreenlocError(f"{p}: cannot read ({exc})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise GreenlocError(f"{p}: not valid TOML ({exc})") from None
+    return deployment_from_dict(doc, source=str(p), text=text)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return tomli_w.dumps({"v": value})[len("v = "):].rstrip("\n")
+
+
+def deployment_toml(deployment: Deployment) -> str:
+    """The text :func:`write_deployment` writes: one ``[[...]]`` block per entry."""
+    doc = deployment.to_dict()
+    out = [f"# greenloc deployment description, schema version {SCHEMA_VERSION} "
+           "(see docs/format.md)",
+           f"schema_version = {doc['schema_version']}", f"name = {_toml_value(doc['name'])}",
+           "", "[timing]"]
+    out += [f"{k} = {_toml_value(v)}" for k, v in doc["timing"].items()]
+    for table in ("locations", "access_points", "oracles"):
+        for entry in doc.get(table, ()):
+            out += ["", f"[[{table}]]"]
+            out += [f"{k} = {_toml_value(v)}" for k, v in entry.items()]
+    text = "\n".join(out) + "\n"
+    for table in ("controller", "method", "live"):
+        if table in doc:
+            text += "\n" + tomli_w.dumps({table: doc[table]})
+    return text
+
+
+def write_deployment(deployment: Deployment, path: str | os.PathLike[str]) -> Path:
+    """Write ``deployment`` to ``path`` (a file, or a folder for its deployment.toml)
+    atomically; :func:`read_deployment` reads it back equal."""
+    return write_text(deployment_path(path), deployment_toml(deployment))

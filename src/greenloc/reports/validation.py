@@ -1,0 +1,167 @@
+"""The SPHERE validation (paper section 5): its report.
+
+This module composes :mod:`~greenloc.reports.stats` (the numbers),
+:mod:`~greenloc.reports.figures` (the figures) and :mod:`~greenloc.reports.text` (the
+Markdown) and writes the files; see ``docs/reports.md`` for what each file holds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from greenloc.atomic import write_csv, write_text
+from greenloc.records import matched_policy
+from greenloc.reports import figures, paper, positions, stats, text
+from greenloc.reports.files import figure_stem, save_figure, slug
+from greenloc.reports.stats import Band, XAxis
+
+
+def _scenario_figures(frame: pd.DataFrame, scenario: str, fig_dir: Path, *, x: XAxis,
+                      bins: int, band: Band, formats: tuple[str, ...]) -> list[str]:
+    """Save Figs 14-19 of one scenario and return their Markdown."""
+    lines = [f"### Scenario {scenario}\n"]
+    sub = frame[frame["scenario"] == scenario]
+    for policy in stats.order_policies(list(sub["policy"].unique())):
+        if matched_policy(policy) is not None:
+            continue  # a timer's dependence is its schedule; it is on the trade-off figure
+        name = paper.policy_name(policy)
+        dependence = figures.figure_validation_dependence(sub, policy, scenario, x=x,
+                                                          bins=bins, band=band)
+        error = figures.figure_validation_error(sub, policy, scenario, x=x, bins=bins,
+                                                band=band)
+        for kind, fig, title in (("validation_dependence", dependence,
+                                  f"Oracle sensors dependence, {name}"),
+                                 ("validation_error", error, f"Distance error, {name}")):
+            paths = save_figure(fig, fig_dir / figure_stem(kind, policy, slug(scenario)),
+                                formats)
+            lines += text.figure_entry(f"{title}, scenario {scenario}", paths,
+                                       paper.figure_number(kind, policy))
+    return lines
+
+
+def _energy_section(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
+                    points: tuple[float, ...], window: float, band: Band,
+                    formats: tuple[str, ...]) -> str:
+    """Write the energy tables and trade-off figures and return the energy section, or
+    say why there is none."""
+    problem = stats.energy_problem(frame)
+    if problem is not None:
+        return text.skipped_energy(problem)
+    at_points = stats.energy_at_points(frame, points)
+    write_csv(out / "energy.csv", at_points)
+    tradeoffs = pd.concat(
+        [stats.validation_tradeoff(frame, s, window=window).assign(scenario=s)
+         for s in scenarios], ignore_index=True)
+    write_csv(out / "energy_tradeoff.csv",
+              tradeoffs[["scenario", *[c for c in tradeoffs.columns if c != "scenario"]]])
+    figure_md: list[str] = []
+    for scenario in scenarios:
+        fig = figures.figure_validation_tradeoff(frame, scenario, window=window, band=band)
+        paths = save_figure(fig, out / "figures" / f"energy_tradeoff_{slug(scenario)}", formats)
+        figure_md += text.figure_entry(
+            f"Distance error against energy, per policy, scenario {scenario}", paths)
+    return text.validation_energy_section(stats.validation_energy(frame), at_points, figure_md)
+
+
+def _headroom_section(frame: pd.DataFrame, out: Path) -> str:
+    """Write ``headroom.csv`` and return the headroom section, or say why there is none."""
+    problem = stats.underlying_problem(frame)
+    if problem is not None:
+        return text.skipped_headroom(problem)
+    share = stats.headroom_share(frame)
+    write_csv(out / "headroom.csv", share)
+    return text.headroom_section(share)
+
+
+def _positions_section(frame: pd.DataFrame) -> tuple[pd.DataFrame | None, str]:
+    """The table of room accuracy by position and room kind (None without one) and its
+    report section: a sentence why when the records hold room accuracy but not by
+    position, nothing when they hold no room accuracy."""
+    if not stats.validation_accuracies(frame):
+        return None, ""
+    problem = positions.position_problem(frame)
+    if problem is not None:
+        return None, text.skipped_positions(problem)
+    table = positions.accuracy_by_position(frame)
+    return table, text.position_accuracy_section(table)
+
+
+def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
+                            config: Mapping[str, Any] | None = None, notes: str = "", *,
+                            points: Sequence[float] = paper.POINTS,
+                            window: float = stats.DEFAULT_WINDOW, x: XAxis = "fraction",
+                            bins: int = 20, band: Band = "std",
+                            formats: tuple[str, ...] = ("png", "pdf")) -> Path:
+    """Write the validation report into ``out_dir`` and return the path of report.md.
+
+    Files: ``table1.csv``, ``table2.csv``, ``table1.md``, ``table2.md`` (ours beside
+    the paper's), ``paired_test.csv`` (:func:`~greenloc.reports.stats.reinforced_vs_control_test`
+    per scenario), ``oracle_use.csv`` (when the records have ``oracle_seconds``),
+    ``energy.csv`` and ``energy_tradeoff.csv`` (when every play has energy),
+    ``headroom.csv`` (when the records hold the in-sample Underlying error),
+    ``duty_cycles.csv`` (when the records hold duty cycles matched to the policies,
+    :func:`~greenloc.reports.stats.duty_cycle_comparison`), ``accuracy_by_position.csv``
+    (when the records hold room accuracy and ``position``,
+    :func:`~greenloc.reports.positions.accuracy_by_position`),
+    ``figures/fig14_dependence_<policy>_<scenario>.png|pdf`` .. ``fig19_error_...``,
+    ``figures/energy_tradeoff_<scenario>.png|pdf`` (with energy) and ``report.md``
+    with the tables, the paired test, energy, headroom, the figures and ``notes``.
+    Every file is written atomically; the records are checked first.
+    """
+    stats.check_band(band)
+    stats.check_x(x, bins)
+    frame = stats.prepare_validation(records)
+    if stats.energy_problem(frame) is None:
+        stats.check_energy(frame, "validation records")
+    pts = stats.check_points(points)
+    window = stats.check_window(window)
+    out = Path(out_dir)
+    t1 = stats.table1(frame, pts, window=window)
+    t2 = stats.table2(frame, pts)
+    scenarios = sorted(frame["scenario"].unique())
+    tests = {s: stats.reinforced_vs_control_test(frame, s, window=window) for s in scenarios}
+    paired = pd.concat([t.assign(scenario=s) for s, t in tests.items()], ignore_index=True)
+    paired = paired[["scenario", *[c for c in paired.columns if c != "scenario"]]]
+    t1_md, t2_md = text.table1_markdown(t1), text.table2_markdown(t2)
+    by_position, positions_md = _positions_section(frame)  # checks position before writing
+
+    write_csv(out / "table1.csv", t1)
+    write_csv(out / "table2.csv", t2)
+    write_text(out / "table1.md", "### Table 1: SPHERE distance error\n\n" + t1_md)
+    write_text(out / "table2.md", "### Table 2: SPHERE dependence on oracles\n\n" + t2_md)
+    write_csv(out / "paired_test.csv", paired)
+    accuracy_md = ""
+    if "n_labelled" in frame.columns and stats.validation_accuracies(frame):
+        accuracy = stats.stream_accuracy(frame)
+        write_csv(out / "accuracy.csv", accuracy)
+        accuracy_md = text.stream_accuracy_markdown(accuracy)
+    if by_position is not None:
+        write_csv(out / "accuracy_by_position.csv", by_position)
+    oracle_md = ""
+    if "oracle_seconds" in frame.columns:
+        use = stats.oracle_use(frame)
+        write_csv(out / "oracle_use.csv", use)
+        oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
+    energy = _energy_section(frame, out, scenarios, points=pts, window=window, band=band,
+                             formats=formats)
+    headroom = _headroom_section(frame, out)
+    duty_cycles = stats.duty_cycle_comparison(frame)
+    duty_cycle_md = ""
+    if not duty_cycles.empty:
+        write_csv(out / "duty_cycles.csv", duty_cycles)
+        duty_cycle_md = text.duty_cycle_markdown(duty_cycles)
+    figure_md: list[str] = []
+    for scenario in scenarios:
+        figure_md += _scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
+                                       band=band, formats=formats)
+    report = text.validation_report(
+        n_plays=len(frame), counts=stats.run_counts(frame), points=pts, window=window, x=x,
+        bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
+        tests=tests, oracle_md=oracle_md, energy=energy, headroom=headroom, figures=figure_md,
+        accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md, positions_md=positions_md,
+        by_position=by_position is not None and not by_position.empty)
+    return write_text(out / "report.md", report)
