@@ -152,7 +152,7 @@ def test_a_crash_at_any_point_of_the_writers_queue_at_a_play_end_resumes(
         loop.run(loop.events[:start])
         loop.engine.writer.flush()
         real, held = loop.engine.writer, _HeldWriter()
-        loop.engine.writer = held  # type: ignore[assignment]
+        loop.engine.outputs.writer = held  # type: ignore[assignment]
         ended = len(loop.shared.play_ends)
         loop.run(loop.events[start:start + per_play])
         assert len(loop.shared.play_ends) > ended, "no play ended while the writer was held"
@@ -181,7 +181,7 @@ def test_a_checkpoint_older_than_the_journal_loses_the_plays_between_and_goes_on
     loop.run(loop.events[:start])
     loop.engine.writer.flush()
     real, held = loop.engine.writer, _HeldWriter()
-    loop.engine.writer = held  # type: ignore[assignment]
+    loop.engine.outputs.writer = held  # type: ignore[assignment]
     loop.run(loop.events[start:start + per_play])
     saves = [j for j in held.jobs if "save_state" in j.__code__.co_names]
     assert saves
@@ -344,7 +344,7 @@ def test_messages_lost_on_the_way_are_counted_and_counters_survive_a_restart(
         home: dict[str, Path], tmp_path: Path) -> None:
     lines: list[str] = []
     loop = _Lossy(home, tmp_path / "state", (synth.DEVICE,))
-    loop.engine.log = lines.append
+    loop.engine.outputs.log = lines.append
     loop.run(loop.events)
     loop.engine.publish_stats()
     loop.engine.close()
@@ -370,9 +370,9 @@ def test_a_complete_replay_loses_nothing(home: dict[str, Path], tmp_path: Path) 
     # a redelivery, and a sender that starts numbering again, are no gap
     engine = loop.make(tmp_path / "other", (synth.DEVICE,))
     for seq in (1, 2, 2, 3, 1, 2):
-        engine._count_gap("greenloc/clock", json.dumps({"seq": seq}).encode())
+        engine.intake.gaps.count("greenloc/clock", json.dumps({"seq": seq}).encode())
     assert engine.stats.lost == 0
-    engine._count_gap("greenloc/clock", b'{"seq": 6}')
+    engine.intake.gaps.count("greenloc/clock", b'{"seq": 6}')
     assert engine.stats.lost == 3
     engine.close()
 
@@ -429,10 +429,11 @@ def test_a_numbered_payload_nested_too_deep_is_dropped_not_raised(
 
 def test_the_sequence_numbers_followed_are_bounded(home: dict[str, Path], tmp_path: Path,
                                                    monkeypatch: Any) -> None:
-    monkeypatch.setattr("greenloc.live.engine.MAX_NUMBERED_TOPICS", 3)
+    monkeypatch.setattr("greenloc.live.intake.MAX_NUMBERED_TOPICS", 3)
     loop = _Loop(home, tmp_path / "state", ("*",))
+    gaps = loop.engine.intake.gaps
     for k in range(10):
-        loop.engine._count_gap(f"espresense/devices/x{k}/kitchen-node", b'{"seq": 1}')
-    assert len(loop.engine._seq) == 3
-    assert set(loop.engine._seq) == {f"espresense/devices/x{k}/kitchen-node" for k in (7, 8, 9)}
+        gaps.count(f"espresense/devices/x{k}/kitchen-node", b'{"seq": 1}')
+    assert len(gaps.last) == 3
+    assert set(gaps.last) == {f"espresense/devices/x{k}/kitchen-node" for k in (7, 8, 9)}
     loop.engine.close()

@@ -221,7 +221,7 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
                                                                      time.time()),
                 on_connect=engine.on_connect, log=log, will=engine.status.offline)
     holder["link"] = link
-    engine.flush = link.flush
+    engine.outputs.flush = link.flush
     stopping: list[int] = []
 
     def stop(signum: int, _frame: FrameType | None) -> None:
