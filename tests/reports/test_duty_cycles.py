@@ -17,7 +17,7 @@ import pytest
 
 from greenloc.reports import figure_validation_tradeoff, write_validation_report
 from greenloc.reports.paper import policy_name
-from greenloc.reports.stats import duty_cycle_comparison, validation_tradeoff
+from greenloc.reports.validation_stats import duty_cycle_comparison, validation_tradeoff
 from tests.reports.synthetic import val_frame, val_play
 
 TIMER = "duty-cycle@greedy"

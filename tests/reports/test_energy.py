@@ -258,7 +258,7 @@ def test_bad_energy_values(sim: pd.DataFrame, val: pd.DataFrame, tmp_path: Path)
 def test_the_share_saved_follows_the_energy_layers_rule() -> None:
     """plots computes the shares saved with greenloc.energy.saved_pct, the one rule."""
     from greenloc.energy import saved_pct
-    from greenloc.reports.stats import energy_quantities
+    from greenloc.reports.energy_stats import energy_quantities
 
     rng = np.random.default_rng(3)
     always_on = rng.uniform(10.0, 1e6, 200)

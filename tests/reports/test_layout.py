@@ -1,4 +1,4 @@
-"""The plots package keeps statistics, figures and text apart and no module reaches
+"""The reports package keeps statistics, figures and text apart and no module reaches
 into another's private names."""
 
 from __future__ import annotations
@@ -68,21 +68,39 @@ def _plots_imports(source: Path) -> set[str]:
 
 
 def test_statistics_figures_and_text_apart() -> None:
-    # columns <- stats <- positions, text <- figures; files saves; the study modules compose
+    # columns <- stats <- checks <- the studies' statistics <- positions, text <- figures;
+    # files saves; the study modules compose
+    numbers = {"paper", "columns", "stats", "checks", "energy_stats"}
+    by_study = numbers | {"simulation_stats", "validation_stats"}
     below = {
         "paper": set(),
         "columns": set(),
         "stats": {"paper", "columns"},
-        "positions": {"paper", "columns", "stats"},
-        "text": {"paper", "columns", "stats"},
-        "figures": {"paper", "columns", "stats", "text"},
+        "checks": {"paper", "columns", "stats"},
+        "energy_stats": {"columns"},
+        "simulation_stats": numbers,
+        "validation_stats": numbers,
+        "positions": by_study,
+        "text": by_study,
+        "figures": by_study | {"text"},
         "files": {"paper"},
         "index": set(),
     }
     for unit, allowed in below.items():
         assert _plots_imports(PLOTS / f"{unit}.py") <= allowed, unit
-    for unit in ("columns", "stats", "positions", "text", "figures"):  # none writes a file
+    statistics = ("stats", "checks", "energy_stats", "simulation_stats", "validation_stats")
+    for unit in ("columns", *statistics, "positions", "text", "figures"):  # none writes a file
         text = (PLOTS / f"{unit}.py").read_text(encoding="utf-8")
         assert "greenloc.atomic" not in text and "savefig" not in text, unit
-    for unit in ("columns", "stats", "positions", "text"):  # and only figures draw
+    for unit in ("columns", *statistics, "positions", "text"):  # and only figures draw
         assert "matplotlib" not in (PLOTS / f"{unit}.py").read_text(encoding="utf-8"), unit
+
+
+def test_the_statistics_check_their_records_only_at_their_boundary() -> None:
+    """The records are checked by the functions of checks (prepare_*, select_*), called by
+    the public statistics; no statistic tells checked records from raw ones by looking
+    at their columns."""
+    for unit in ("stats", "energy_stats", "simulation_stats", "validation_stats"):
+        text = (PLOTS / f"{unit}.py").read_text(encoding="utf-8")
+        assert "check_records(" not in text and "check_modes(" not in text, unit
+        assert '" in records.columns' not in text, unit

@@ -281,7 +281,7 @@ def _with_accuracy(records: pd.DataFrame) -> pd.DataFrame:
 
 def test_table1_and_report_show_room_accuracy_beside_metres(records: pd.DataFrame,
                                                             tmp_path: Path) -> None:
-    from greenloc.reports.stats import stream_accuracy
+    from greenloc.reports.validation_stats import stream_accuracy
 
     rec = _with_accuracy(records)
     t1 = table1(rec)

@@ -612,7 +612,7 @@ def method_comparison(records_by_method: Mapping[str, pd.DataFrame]) -> pd.DataF
     Reinforced model (RSS only) over the whole stream and its last quarter, the share of
     the headroom closed over the whole stream with its standard error, and the
     dependence."""
-    from greenloc.reports.stats import headroom_share
+    from greenloc.reports.validation_stats import headroom_share
 
     rows = []
     for method, records in records_by_method.items():

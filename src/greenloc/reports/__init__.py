@@ -1,4 +1,4 @@
-"""Tables, figures and Markdown reports from per-play records.
+"""Reports from per-play records: statistics, figures and Markdown text.
 
 The end of greenloc's data flow: it reads pandas DataFrames of per-play records
 (one row per play, with the columns of :mod:`greenloc.records`; see
@@ -10,8 +10,13 @@ drawn off-screen, never through pyplot), and on no other greenloc package but
 Statistics, figures and report text are apart:
 
 - :mod:`greenloc.reports.columns`: the record columns read, checked against the schema, and units;
-- :mod:`greenloc.reports.stats`: every number, as DataFrames (summaries, Tables 1-2,
-  energy, headroom, the paper's claims judged);
+- :mod:`greenloc.reports.checks`: the statistics' input checks, at their boundary (each
+  public statistic that takes records checks them once);
+- the numbers, as DataFrames, by study: :mod:`greenloc.reports.simulation_stats`
+  (summaries, the paper's claims judged), :mod:`greenloc.reports.validation_stats`
+  (Tables 1-2, headroom, the paired test, the duty cycles),
+  :mod:`greenloc.reports.energy_stats` (the energy per run) and what they share,
+  :mod:`greenloc.reports.stats` (bands, the policy order, judgements, trade-offs);
 - :mod:`greenloc.reports.positions`: room accuracy by the recording's place in the test
   stream and by what covers the true room;
 - :mod:`greenloc.reports.figures`: the figure builders;
@@ -22,6 +27,7 @@ Statistics, figures and report text are apart:
 - :mod:`greenloc.reports.paper`: the paper's published numbers and claims, as data.
 """
 
+from greenloc.reports.energy_stats import run_energy
 from greenloc.reports.figures import (
     figure_dependence_vs_play,
     figure_energy_tradeoff,
@@ -34,24 +40,25 @@ from greenloc.reports.figures import (
 )
 from greenloc.reports.positions import accuracy_by_position
 from greenloc.reports.simulation import paper_comparison_simulation, write_simulation_report
-from greenloc.reports.stats import (
-    at_points,
-    energy_at_points,
-    headroom_share,
+from greenloc.reports.simulation_stats import (
     layout_runs,
-    oracle_use,
-    reinforced_vs_control_test,
-    run_energy,
     simulation_claims,
     simulation_tradeoff,
     summarise_simulation,
+)
+from greenloc.reports.text import table1_markdown, table2_markdown
+from greenloc.reports.validation import write_validation_report
+from greenloc.reports.validation_stats import (
+    at_points,
+    energy_at_points,
+    headroom_share,
+    oracle_use,
+    reinforced_vs_control_test,
     table1,
     table2,
     validation_energy,
     validation_tradeoff,
 )
-from greenloc.reports.text import table1_markdown, table2_markdown
-from greenloc.reports.validation import write_validation_report
 
 __all__ = [
     "accuracy_by_position",

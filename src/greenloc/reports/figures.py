@@ -22,9 +22,10 @@ from matplotlib.figure import Figure
 
 from greenloc.errors import GreenlocError
 from greenloc.records import matched_policy
-from greenloc.reports import paper, stats
+from greenloc.reports import checks, paper, simulation_stats, stats, validation_stats
+from greenloc.reports.checks import Where
 from greenloc.reports.columns import UNDERLYING, VAL_RUN_KEYS, with_unit
-from greenloc.reports.stats import Band, Where, XAxis
+from greenloc.reports.stats import Band, XAxis
 from greenloc.reports.text import BAND_TEXT, LABELS, pooled_text, x_text
 
 STYLES: dict[str, dict[str, Any]] = {
@@ -99,9 +100,9 @@ def figure_error_vs_coverage(records: pd.DataFrame, policy: str, where: Where = 
     quality), Underlying and, when ``show_system``, the system output (Reinforced,
     oracle-fused in S1) dashed without a band.
     """
-    stats.check_band(band)
-    frame = stats.select_simulation(records, policy, where)
-    units = stats.layout_runs(frame, last_plays)
+    checks.check_band(band)
+    frame = checks.select_simulation(records, policy, where)
+    units = simulation_stats.layout_runs(frame, last_plays)
     grouped = units.groupby("coverage", sort=True)
     x = np.asarray(sorted(units["coverage"].unique()), dtype=float) * 100.0
     fig, ax = new_figure()
@@ -132,14 +133,14 @@ def figure_dependence_vs_play(records: pd.DataFrame, policy: str, where: Where =
     says nothing the share does not), and the cumulative dependence (each run's
     share of plays 1..t in S1, averaged over runs) with ``band`` over layout runs.
     """
-    stats.check_band(band)
-    frame = stats.select_simulation(records, policy, where)
-    matrix = stats.play_matrix(frame.assign(in_s1=frame["in_s1"].astype(float)), "in_s1")
+    checks.check_band(band)
+    frame = checks.select_simulation(records, policy, where)
+    matrix = simulation_stats.play_matrix(frame.assign(in_s1=frame["in_s1"].astype(float)), "in_s1")
     x = np.asarray(matrix.columns, dtype=float) + 1.0
     fig, ax = new_figure()
     plot_line(ax, x, stats.matrix_band(matrix, band), "Share of runs in S1 at this play",
               color="tab:orange", band_alpha=None)
-    plot_line(ax, x, stats.matrix_band(stats.cumulative_share(matrix), band),
+    plot_line(ax, x, stats.matrix_band(simulation_stats.cumulative_share(matrix), band),
               "Cumulative dependence (plays 1..t)", color="tab:purple", band_alpha=0.22)
     ax.set_xlabel("Play")
     ax.set_ylabel("Dependence on oracles (share in S1)")
@@ -160,8 +161,8 @@ def figure_error_vs_play(records: pd.DataFrame, policy: str, where: Where = None
     band is ``band`` over them. Reinforced is the model on RSS alone (solid, with a
     band); the system output (oracle-fused in S1) is dashed when ``show_system``.
     """
-    stats.check_band(band)
-    frame = stats.select_simulation(records, policy, where)
+    checks.check_band(band)
+    frame = checks.select_simulation(records, policy, where)
     grouped = frame.groupby("play", sort=True)
     x = np.asarray(sorted(frame["play"].unique()), dtype=float) + 1.0
     fig, ax = new_figure()
@@ -192,15 +193,15 @@ def figure_validation_dependence(records: pd.DataFrame, policy: str, scenario: s
     and the cumulative dependence (each run's share of its plays so far in S1) with
     ``band`` over runs, both averaged over runs. Dotted lines mark 25 % and 50 %.
     """
-    stats.check_band(band)
-    stats.check_x(x, bins)
-    frame = stats.select_validation(records, policy, scenario)
+    checks.check_band(band)
+    checks.check_x(x, bins)
+    frame = checks.select_validation(records, policy, scenario)
     frame = frame.assign(in_s1=frame["in_s1"].astype(float))
     frame["cum"] = frame.groupby(list(VAL_RUN_KEYS))["in_s1"].transform(
         lambda s: s.expanding().mean()
     )
-    share = stats.stream_matrix(frame, "in_s1", x, bins)
-    cum = stats.stream_matrix(frame, "cum", x, bins)
+    share = validation_stats.stream_matrix(frame, "in_s1", x, bins)
+    cum = validation_stats.stream_matrix(frame, "cum", x, bins)
     xs = np.asarray(share.columns, dtype=float)
     fig, ax = new_figure()
     plot_line(ax, xs, stats.matrix_band(share, band), "Share of runs in S1", color="tab:orange",
@@ -245,19 +246,19 @@ def figure_validation_error(records: pd.DataFrame, policy: str, scenario: str, *
     Underlying error, it is drawn dotted without a band: the reference the
     re-estimated model could at best reach.
     """
-    stats.check_band(band)
-    stats.check_x(x, bins)
-    frame = stats.select_validation(records, policy, scenario)
+    checks.check_band(band)
+    checks.check_x(x, bins)
+    frame = checks.select_validation(records, policy, scenario)
     fig, ax = new_figure()
     cols = ["err_control_m", "err_reinforced_m"] + (["err_reinforced_rss_m"] if show_rss else [])
     for col in cols:
-        matrix = stats.stream_matrix(frame, col, x, bins)
+        matrix = validation_stats.stream_matrix(frame, col, x, bins)
         plot_line(ax, np.asarray(matrix.columns, dtype=float), stats.matrix_band(matrix, band),
                   VALIDATION_LABELS[col],
                   band_alpha=0.15 if col != "err_reinforced_rss_m" else 0.08,
                   **VALIDATION_STYLES[col])
-    if stats.underlying_problem(frame) is None:
-        matrix = stats.stream_matrix(frame, UNDERLYING, x, bins)
+    if checks.underlying_problem(frame) is None:
+        matrix = validation_stats.stream_matrix(frame, UNDERLYING, x, bins)
         plot_line(ax, np.asarray(matrix.columns, dtype=float), stats.matrix_band(matrix, band),
                   VALIDATION_LABELS[UNDERLYING], band_alpha=None, **VALIDATION_STYLES[UNDERLYING])
     mark_points(ax, x)
@@ -348,7 +349,7 @@ def figure_energy_tradeoff(tradeoff: pd.DataFrame, *, x: EnergyAxis = "power_w",
     (``accuracy_mean``), a second panel shows it the same way. ``note`` starts the
     caption.
     """
-    stats.check_band(band)
+    checks.check_band(band)
     if x not in ("power_w", "saved_pct"):
         raise GreenlocError(f"x must be 'power_w' or 'saved_pct', not {x!r}")
     if tradeoff.empty:
@@ -385,8 +386,8 @@ def figure_simulation_tradeoff(records: pd.DataFrame, where: Where = None, *,
                                x: EnergyAxis = "power_w") -> Figure:
     """Distance error (system output, mean of the last ``last_plays`` plays) against the
     energy of each layout run, per policy, over the layout runs left by ``where``."""
-    frame = stats.select_simulation(records, None, where)
-    table = stats.simulation_tradeoff(frame, last_plays=last_plays)
+    frame = checks.select_simulation(records, None, where)
+    table = simulation_stats.simulation_tradeoff(frame, last_plays=last_plays)
     return figure_energy_tradeoff(
         table, x=x, band=band, title="Distance error against energy, simulation",
         note=f"Error: mean of the last {last_plays} plays of each layout run; energy: over "
@@ -394,11 +395,11 @@ def figure_simulation_tradeoff(records: pd.DataFrame, where: Where = None, *,
 
 
 def figure_validation_tradeoff(records: pd.DataFrame, scenario: str, *,
-                               window: float = stats.DEFAULT_WINDOW, band: Band = "std",
+                               window: float = validation_stats.DEFAULT_WINDOW, band: Band = "std",
                                x: EnergyAxis = "power_w") -> Figure:
     """Distance error (system output at 100 % of the stream, read as in Table 1) against
     the energy of each run's whole stream, per policy, in ``scenario``."""
-    table = stats.validation_tradeoff(records, scenario, window=window)
+    table = validation_stats.validation_tradeoff(records, scenario, window=window)
     return figure_energy_tradeoff(
         table, x=x, band=band, title=f"Distance error against energy, scenario {scenario}",
         note=f"SPHERE, scenario {scenario}, {int(table['n_runs'].sum())} runs; error (and room "

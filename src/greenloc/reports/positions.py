@@ -14,7 +14,7 @@ over the run's plays at that position. A play counts when it has such windows
 (n > 0) and both Control's and Reinforced (RSS only)'s accuracy there; the system
 output is weighted over the same plays (where it has an accuracy). A run without a
 counted play is left out of that cell. Means and the paired difference Reinforced
-(RSS only) - Control (:func:`~greenloc.reports.stats.paired_difference`) are over runs.
+(RSS only) - Control (:func:`~greenloc.reports.validation_stats.paired_difference`) are over runs.
 """
 
 from __future__ import annotations
@@ -26,8 +26,10 @@ import pandas as pd
 
 from greenloc.errors import GreenlocError
 from greenloc.records import ROOM_KINDS
+from greenloc.reports.checks import prepare_validation
 from greenloc.reports.columns import VAL_RUN_KEYS, unusable
-from greenloc.reports.stats import paired_difference, prepare_validation, sort_by_policy
+from greenloc.reports.stats import sort_by_policy
+from greenloc.reports.validation_stats import paired_difference
 
 ALL = "all"
 """The room kind of every labelled window (``n_labelled``, ``acc_<model>``)."""

@@ -14,9 +14,10 @@ from typing import Any
 import pandas as pd
 
 from greenloc.atomic import write_csv, write_text
-from greenloc.reports import figures, paper, stats, text
+from greenloc.reports import checks, figures, paper, simulation_stats, stats, text
+from greenloc.reports.checks import Where
 from greenloc.reports.files import figure_stem, save_figure
-from greenloc.reports.stats import Band, Where
+from greenloc.reports.stats import Band
 
 
 def paper_comparison_simulation(records: pd.DataFrame, *, last_plays: int = 10,
@@ -24,10 +25,11 @@ def paper_comparison_simulation(records: pd.DataFrame, *, last_plays: int = 10,
                                 late: tuple[int, int] = (51, 100)) -> pd.DataFrame:
     """Per policy, our simulation numbers beside the paper's claims, with a verdict.
 
-    The columns of :func:`greenloc.reports.stats.simulation_claims` and a one-sentence
+    The columns of :func:`greenloc.reports.simulation_stats.simulation_claims` and a one-sentence
     ``verdict`` generated from them (:func:`greenloc.reports.text.verdict`).
     """
-    claims = stats.simulation_claims(records, last_plays=last_plays, early=early, late=late)
+    claims = simulation_stats.simulation_claims(records, last_plays=last_plays, early=early,
+                                                late=late)
     return claims.assign(verdict=[text.verdict(rec) for rec in claims.to_dict("records")])
 
 
@@ -59,13 +61,13 @@ def _energy_section(frame: pd.DataFrame, out: Path, summaries: tuple[pd.DataFram
                     formats: tuple[str, ...]) -> str:
     """Write the energy trade-off (CSV and figure) and return the energy section, or
     say why there is none."""
-    problem = stats.energy_problem(frame)
+    problem = checks.energy_problem(frame)
     if problem is not None:
         return text.skipped_energy(problem)
     by_policy, by_coverage = summaries
-    pooled = stats.select_simulation(frame, None, play_where)
+    pooled = checks.select_simulation(frame, None, play_where)
     write_csv(out / "energy_tradeoff.csv",
-              stats.simulation_tradeoff(pooled, last_plays=last_plays))
+              simulation_stats.simulation_tradeoff(pooled, last_plays=last_plays))
     fig = figures.figure_simulation_tradeoff(pooled, play_where, last_plays=last_plays,
                                              band=band)
     paths = save_figure(fig, out / "figures" / "energy_tradeoff", formats)
@@ -89,12 +91,12 @@ def write_simulation_report(records: pd.DataFrame, out_dir: str | Path,
     ``report.md``. Every file is written atomically; the records are checked before
     anything is written.
     """
-    stats.check_band(band)
-    frame = stats.prepare_simulation(records)
+    checks.check_band(band)
+    frame = checks.prepare_simulation(records)
     out = Path(out_dir)
-    summary = stats.summarise_simulation(frame, last_plays)
-    by_cov = stats.summarise_simulation(frame, last_plays, by=("policy", "coverage"))
-    by_policy = stats.summarise_simulation(frame, last_plays, by=("policy",))
+    summary = simulation_stats.summarise_simulation(frame, last_plays)
+    by_cov = simulation_stats.summarise_simulation(frame, last_plays, by=("policy", "coverage"))
+    by_policy = simulation_stats.summarise_simulation(frame, last_plays, by=("policy",))
     comparison = paper_comparison_simulation(frame, last_plays=last_plays)
     policies = stats.order_policies(list(frame["policy"].unique()))
 
@@ -109,7 +111,7 @@ def write_simulation_report(records: pd.DataFrame, out_dir: str | Path,
                              band=band, play_where=play_where, formats=formats)
     report = text.simulation_report(
         n_plays=len(frame), summary=summary, by_coverage=by_cov, comparison=comparison,
-        gap=stats.end_of_run_gap(frame, last_plays), policies=policies, config=config,
+        gap=simulation_stats.end_of_run_gap(frame, last_plays), policies=policies, config=config,
         last_plays=last_plays, band=band, play_where=play_where, figures=figure_md,
         energy=energy)
     return write_text(out / "report.md", report)

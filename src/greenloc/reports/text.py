@@ -18,18 +18,11 @@ import numpy as np
 import pandas as pd
 
 from greenloc.reports import paper
+from greenloc.reports.checks import TOL, Where, describe_where
 from greenloc.reports.columns import ENERGY, SIM_CONFIG_KEYS, SIM_ERRORS, with_unit
-from greenloc.reports.stats import (
-    DEPENDENCE,
-    IMPROVEMENT,
-    TOL,
-    Judgement,
-    Where,
-    describe_where,
-    judge,
-    point_label,
-    points_of,
-)
+from greenloc.reports.simulation_stats import DEPENDENCE, IMPROVEMENT
+from greenloc.reports.stats import Judgement, judge
+from greenloc.reports.validation_stats import point_label, points_of
 
 BAND_TEXT = {"std": "±1 std", "ci95": "95 % CI of the mean"}
 """How each band of :data:`greenloc.reports.stats.BANDS` is described."""
@@ -182,7 +175,7 @@ def _key_cell(key: str, value: object) -> object:
 
 
 def summary_markdown(summary: pd.DataFrame) -> str:
-    """A summary table (from :func:`~greenloc.reports.stats.summarise_simulation`) as
+    """A summary table (from :func:`~greenloc.reports.simulation_stats.summarise_simulation`) as
     Markdown, 2 decimals, each cell "mean (std)"; with the share saved when the
     summary has energy."""
     keys = [k for k in SIM_CONFIG_KEYS if k in summary.columns]
@@ -220,7 +213,7 @@ def energy_markdown(summary: pd.DataFrame, keys: Sequence[str], count: str,
 
 
 def verdict(rec: Mapping[str, Any]) -> str:
-    """One sentence judging a row of :func:`~greenloc.reports.stats.simulation_claims`
+    """One sentence judging a row of :func:`~greenloc.reports.simulation_stats.simulation_claims`
     against the paper."""
     policy = str(rec["policy"])
     name = paper.policy_name(policy)
@@ -387,7 +380,7 @@ def _paper_cell(table: str, policy: str, model: str | None, point: float) -> str
 
 
 def table1_markdown(t1: pd.DataFrame) -> str:
-    """Table 1 (from :func:`~greenloc.reports.stats.table1`) as Markdown, one table per
+    """Table 1 (from :func:`~greenloc.reports.validation_stats.table1`) as Markdown, one table per
     scenario, ours beside the paper's "mean (std)"."""
     pts = points_of(t1)
     with_acc = all(f"p{lab}_acc_mean" in t1.columns for lab, _ in pts)
@@ -434,7 +427,8 @@ def table1_markdown(t1: pd.DataFrame) -> str:
 
 
 def stream_accuracy_markdown(table: pd.DataFrame) -> str:
-    """The whole-stream room accuracy table (:func:`~greenloc.reports.stats.stream_accuracy`)."""
+    """The whole-stream room accuracy table
+    (:func:`~greenloc.reports.validation_stats.stream_accuracy`)."""
     if table.empty:
         return "The records hold no room accuracy (written before it was recorded).\n"
     header = ["Scenario", "Selection", "Model", "room accuracy", "error (m)",
@@ -451,7 +445,7 @@ def stream_accuracy_markdown(table: pd.DataFrame) -> str:
 
 
 def table2_markdown(t2: pd.DataFrame) -> str:
-    """Table 2 (from :func:`~greenloc.reports.stats.table2`) as Markdown, ours beside the
+    """Table 2 (from :func:`~greenloc.reports.validation_stats.table2`) as Markdown, ours beside the
     paper's."""
     pts = points_of(t2)
     blocks = []
@@ -620,7 +614,7 @@ def x_text(x: str, bins: int) -> tuple[str, str]:
 
 def duty_cycle_markdown(table: pd.DataFrame) -> str:
     """The learned controller against the duty cycle at its energy
-    (:func:`~greenloc.reports.stats.duty_cycle_comparison`): one table per scenario and a
+    (:func:`~greenloc.reports.validation_stats.duty_cycle_comparison`): one table per scenario and a
     sentence per policy that answers whether the controller beats the timer."""
     header = ["Policy", "runs", "dependence", "power (W): policy / timer",
               "error (m): policy / timer", "timer - policy (m)", "s.e. (m)",

@@ -15,7 +15,7 @@ import pandas as pd
 
 from greenloc.atomic import write_csv, write_text
 from greenloc.records import matched_policy
-from greenloc.reports import figures, paper, positions, stats, text
+from greenloc.reports import checks, figures, paper, positions, stats, text, validation_stats
 from greenloc.reports.files import figure_stem, save_figure, slug
 from greenloc.reports.stats import Band, XAxis
 
@@ -48,13 +48,13 @@ def _energy_section(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
                     formats: tuple[str, ...]) -> str:
     """Write the energy tables and trade-off figures and return the energy section, or
     say why there is none."""
-    problem = stats.energy_problem(frame)
+    problem = checks.energy_problem(frame)
     if problem is not None:
         return text.skipped_energy(problem)
-    at_points = stats.energy_at_points(frame, points)
+    at_points = validation_stats.energy_at_points(frame, points)
     write_csv(out / "energy.csv", at_points)
     tradeoffs = pd.concat(
-        [stats.validation_tradeoff(frame, s, window=window).assign(scenario=s)
+        [validation_stats.validation_tradeoff(frame, s, window=window).assign(scenario=s)
          for s in scenarios], ignore_index=True)
     write_csv(out / "energy_tradeoff.csv",
               tradeoffs[["scenario", *[c for c in tradeoffs.columns if c != "scenario"]]])
@@ -64,15 +64,16 @@ def _energy_section(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
         paths = save_figure(fig, out / "figures" / f"energy_tradeoff_{slug(scenario)}", formats)
         figure_md += text.figure_entry(
             f"Distance error against energy, per policy, scenario {scenario}", paths)
-    return text.validation_energy_section(stats.validation_energy(frame), at_points, figure_md)
+    return text.validation_energy_section(validation_stats.validation_energy(frame), at_points,
+                                          figure_md)
 
 
 def _headroom_section(frame: pd.DataFrame, out: Path) -> str:
     """Write ``headroom.csv`` and return the headroom section, or say why there is none."""
-    problem = stats.underlying_problem(frame)
+    problem = checks.underlying_problem(frame)
     if problem is not None:
         return text.skipped_headroom(problem)
-    share = stats.headroom_share(frame)
+    share = validation_stats.headroom_share(frame)
     write_csv(out / "headroom.csv", share)
     return text.headroom_section(share)
 
@@ -81,7 +82,7 @@ def _positions_section(frame: pd.DataFrame) -> tuple[pd.DataFrame | None, str]:
     """The table of room accuracy by position and room kind (None without one) and its
     report section: a sentence why when the records hold room accuracy but not by
     position, nothing when they hold no room accuracy."""
-    if not stats.validation_accuracies(frame):
+    if not validation_stats.validation_accuracies(frame):
         return None, ""
     problem = positions.position_problem(frame)
     if problem is not None:
@@ -93,18 +94,19 @@ def _positions_section(frame: pd.DataFrame) -> tuple[pd.DataFrame | None, str]:
 def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
                             config: Mapping[str, Any] | None = None, notes: str = "", *,
                             points: Sequence[float] = paper.POINTS,
-                            window: float = stats.DEFAULT_WINDOW, x: XAxis = "fraction",
+                            window: float = validation_stats.DEFAULT_WINDOW, x: XAxis = "fraction",
                             bins: int = 20, band: Band = "std",
                             formats: tuple[str, ...] = ("png", "pdf")) -> Path:
     """Write the validation report into ``out_dir`` and return the path of report.md.
 
     Files: ``table1.csv``, ``table2.csv``, ``table1.md``, ``table2.md`` (ours beside
-    the paper's), ``paired_test.csv`` (:func:`~greenloc.reports.stats.reinforced_vs_control_test`
-    per scenario), ``oracle_use.csv`` (when the records have ``oracle_seconds``),
+    the paper's), ``paired_test.csv``
+    (:func:`~greenloc.reports.validation_stats.reinforced_vs_control_test` per scenario),
+    ``oracle_use.csv`` (when the records have ``oracle_seconds``),
     ``energy.csv`` and ``energy_tradeoff.csv`` (when every play has energy),
     ``headroom.csv`` (when the records hold the in-sample Underlying error),
     ``duty_cycles.csv`` (when the records hold duty cycles matched to the policies,
-    :func:`~greenloc.reports.stats.duty_cycle_comparison`), ``accuracy_by_position.csv``
+    :func:`~greenloc.reports.validation_stats.duty_cycle_comparison`), ``accuracy_by_position.csv``
     (when the records hold room accuracy and ``position``,
     :func:`~greenloc.reports.positions.accuracy_by_position`),
     ``figures/fig14_dependence_<policy>_<scenario>.png|pdf`` .. ``fig19_error_...``,
@@ -112,18 +114,19 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     with the tables, the paired test, energy, headroom, the figures and ``notes``.
     Every file is written atomically; the records are checked first.
     """
-    stats.check_band(band)
-    stats.check_x(x, bins)
-    frame = stats.prepare_validation(records)
-    if stats.energy_problem(frame) is None:
-        stats.check_energy(frame, "validation records")
-    pts = stats.check_points(points)
-    window = stats.check_window(window)
+    checks.check_band(band)
+    checks.check_x(x, bins)
+    frame = checks.prepare_validation(records)
+    if checks.energy_problem(frame) is None:
+        checks.check_energy(frame, "validation records")
+    pts = checks.check_points(points)
+    window = checks.check_window(window)
     out = Path(out_dir)
-    t1 = stats.table1(frame, pts, window=window)
-    t2 = stats.table2(frame, pts)
+    t1 = validation_stats.table1(frame, pts, window=window)
+    t2 = validation_stats.table2(frame, pts)
     scenarios = sorted(frame["scenario"].unique())
-    tests = {s: stats.reinforced_vs_control_test(frame, s, window=window) for s in scenarios}
+    tests = {s: validation_stats.reinforced_vs_control_test(frame, s, window=window)
+             for s in scenarios}
     paired = pd.concat([t.assign(scenario=s) for s, t in tests.items()], ignore_index=True)
     paired = paired[["scenario", *[c for c in paired.columns if c != "scenario"]]]
     t1_md, t2_md = text.table1_markdown(t1), text.table2_markdown(t2)
@@ -135,21 +138,21 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     write_text(out / "table2.md", "### Table 2: SPHERE dependence on oracles\n\n" + t2_md)
     write_csv(out / "paired_test.csv", paired)
     accuracy_md = ""
-    if "n_labelled" in frame.columns and stats.validation_accuracies(frame):
-        accuracy = stats.stream_accuracy(frame)
+    if "n_labelled" in frame.columns and validation_stats.validation_accuracies(frame):
+        accuracy = validation_stats.stream_accuracy(frame)
         write_csv(out / "accuracy.csv", accuracy)
         accuracy_md = text.stream_accuracy_markdown(accuracy)
     if by_position is not None:
         write_csv(out / "accuracy_by_position.csv", by_position)
     oracle_md = ""
     if "oracle_seconds" in frame.columns:
-        use = stats.oracle_use(frame)
+        use = validation_stats.oracle_use(frame)
         write_csv(out / "oracle_use.csv", use)
         oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
     energy = _energy_section(frame, out, scenarios, points=pts, window=window, band=band,
                              formats=formats)
     headroom = _headroom_section(frame, out)
-    duty_cycles = stats.duty_cycle_comparison(frame)
+    duty_cycles = validation_stats.duty_cycle_comparison(frame)
     duty_cycle_md = ""
     if not duty_cycles.empty:
         write_csv(out / "duty_cycles.csv", duty_cycles)
@@ -159,8 +162,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         figure_md += _scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
                                        band=band, formats=formats)
     report = text.validation_report(
-        n_plays=len(frame), counts=stats.run_counts(frame), points=pts, window=window, x=x,
-        bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
+        n_plays=len(frame), counts=validation_stats.run_counts(frame), points=pts, window=window,
+        x=x, bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
         tests=tests, oracle_md=oracle_md, energy=energy, headroom=headroom, figures=figure_md,
         accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md, positions_md=positions_md,
         by_position=by_position is not None and not by_position.empty)
