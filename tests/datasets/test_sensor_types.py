@@ -140,7 +140,7 @@ def test_the_sphere_energy_model_is_built_from_the_sphere_oracles() -> None:
     assert model.oracle_standby_w == pytest.approx(15.0375, rel=1e-12)
     assert model.oracle_switch_on_j == pytest.approx(262.65147, rel=1e-12)
     assert {o.actuator_type for o in sphere_oracles()} == {"switch"}
-    assert sphere_oracles()[0].actuator.command_topic == "cmnd/sphere_camera_hallway/POWER"
+    assert sphere_oracles()[0].switch == {"type": "tasmota", "device": "sphere_camera_hallway"}
 
 
 def test_the_sphere_deployment_uses_the_sphere_oracles(sphere_dir: Path) -> None:

@@ -69,7 +69,8 @@ def test_sphere_model_figures() -> None:
     from greenloc.datasets import SPHERE_N_APS, sphere_oracles
     from greenloc.home.deployment import default_actuator
 
-    plain = [replace(o, actuator=default_actuator(o.kind, o.sensor)) for o in sphere_oracles()]
+    plain = [replace(o, actuator=default_actuator(o.kind, o.sensor), switch=None)
+             for o in sphere_oracles()]
     detect = deployment_energy_model(plain, SPHERE_N_APS)
     # detection off cuts the 2 W inference of each camera only; the PIRs stay on
     assert detect.oracle_standby_w == pytest.approx(52.505049 - 3 * 2.0, rel=1e-12)

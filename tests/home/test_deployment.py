@@ -12,7 +12,6 @@ from greenloc.errors import GreenlocError
 from greenloc.home.deployment import (
     SCHEMA_VERSION,
     SENSOR_TYPES,
-    Actuator,
     Deployment,
     Oracle,
     Timing,
@@ -332,15 +331,15 @@ actuator = { type = "zigbee2mqtt", device = "plug_pir" }
 ''')
 
 
-def test_an_oracle_names_its_actuator_and_the_presets_expand(tmp_path: Path) -> None:
+def test_an_oracle_names_its_actuator_and_a_switch_is_kept_as_written(tmp_path: Path) -> None:
+    """The format carries what switches an oracle; a switch's table is the live service's
+    (greenloc.live.switches expands it) and is written back as it was read."""
     d = read_deployment(write(tmp_path))
-    assert [o.actuator for o in d.oracles] == [Actuator("frigate_detect"), Actuator("never")]
+    assert [(o.actuator, o.switch) for o in d.oracles] == [("frigate_detect", None),
+                                                           ("never", None)]
     cam, pir = read_deployment(write(tmp_path, PLUGS)).oracles
-    assert cam.actuator == Actuator("switch", "cmnd/plug_kitchen/POWER", "ON", "OFF",
-                                    "stat/plug_kitchen/POWER", "ON", "OFF", "")
-    assert pir.actuator == Actuator("switch", "zigbee2mqtt/plug_pir/set", '{"state": "ON"}',
-                                    '{"state": "OFF"}', "zigbee2mqtt/plug_pir", "ON", "OFF",
-                                    "state")
+    assert (cam.actuator, cam.switch) == ("switch", {"type": "tasmota", "device": "plug_kitchen"})
+    assert (pir.actuator, pir.switch) == ("switch", {"type": "zigbee2mqtt", "device": "plug_pir"})
     assert cam.actuator_type == "switch"
     for text in (PLUGS, TOML.replace("switch_on_j = 2.0\n",
                                      'switch_on_j = 2.0\nactuator = "frigate_camera"\n')):
@@ -350,37 +349,27 @@ def test_an_oracle_names_its_actuator_and_the_presets_expand(tmp_path: Path) -> 
     assert "actuator" not in deployment_toml(read_deployment(write(tmp_path)))  # defaults
 
 
-SWITCH = ('actuator = { type = "switch", command_topic = "home/plug/set", payload_on = "1", '
-          'payload_off = "0", state_topic = "home/plug", state_on = "on", state_off = "off", '
-          'state_key = "power" }')
 BAD_ACTUATORS = [
-    ("unknown type", 'actuator = "relay"', r"actuator type must be one of 'frigate_detect', "
-     r"'frigate_camera', 'switch', 'never'.* got 'relay'"),
     ("frigate for a pir", None, r"'pir:downstairs': .*'frigate_detect' switches a Frigate "
      r"camera; this oracle is a weak pir"),
-    ("preset without device", 'actuator = "tasmota"', r"'tasmota' needs its device"),
-    ("device with a slash", 'actuator = { type = "tasmota", device = "a/b" }',
-     r"device must be the tasmota device's topic name"),
-    ("switch without state topic", SWITCH.replace('state_topic = "home/plug", ', ''),
-     r"a switch needs state_topic"),
-    ("switch with a wildcard", SWITCH.replace("home/plug/set", "home/+/set"),
-     r"command_topic 'home/\+/set' must be one MQTT topic"),
-    ("own command as state", SWITCH.replace('"home/plug"', '"home/plug/set"'),
-     r"command_topic and state_topic are both"),
-    ("same payloads", SWITCH.replace('payload_off = "0"', 'payload_off = "1"'),
-     r"on and off payloads \(and states\) must differ"),
-    ("unknown switch key", SWITCH.replace("state_key", "state_path"),
-     r"unknown key\(s\) state_path"),
     ("keys on a frigate actuator", 'actuator = { type = "frigate_detect", payload_on = "ON" }',
      r"actuator 'frigate_detect' takes no other key"),
+    ("a type that is no name", 'actuator = { type = 3 }', r"actuator needs a type \(a name\)"),
+    ("a door contact on a plug", None, r"a door contact runs on its battery"),
 ]
+"""The format's rules of an actuator; a switch's own keys are checked by the live service
+(tests/live/test_switches.py), with the same prefix."""
 
 
 @pytest.mark.parametrize(("line", "pattern"), [pytest.param(li, p, id=i)
                                                for i, li, p in BAD_ACTUATORS])
 def test_a_bad_actuator_names_the_file_the_oracle_and_the_key(tmp_path: Path, line: str | None,
                                                               pattern: str) -> None:
-    if line is None:
+    if line is None and "door" in pattern:
+        text = TOML.replace('covers = ["living", "kitchen"]\n',
+                            'covers = ["living", "kitchen"]\nsensor = "door"\n'
+                            'actuator = { type = "tasmota", device = "p" }\n')
+    elif line is None:
         text = TOML.replace('covers = ["living", "kitchen"]\n',
                             'covers = ["living", "kitchen"]\nactuator = "frigate_detect"\n')
     else:
@@ -394,9 +383,19 @@ def test_a_bad_actuator_names_the_file_the_oracle_and_the_key(tmp_path: Path, li
     assert re.search(pattern, message), message
 
 
+def test_an_actuator_is_what_energy_reads_and_a_switch_comes_with_its_table() -> None:
+    kw = {"name": "x", "locations": ("a",), "coords_m": np.zeros((1, 3)), "ap_names": ("ap",)}
+    with pytest.raises(GreenlocError, match="actuator type must be one of 'frigate_detect'"):
+        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="relay"),))
+    with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):
+        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="switch"),))
+    with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):
+        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="never",
+                                         switch={"type": "tasmota", "device": "p"}),))
+
+
 def test_a_door_contact_is_never_switched() -> None:
     with pytest.raises(GreenlocError, match="a door contact runs on its battery"):
         Deployment(name="x", locations=("a",), coords_m=np.zeros((1, 3)), ap_names=("ap",),
-                   oracles=(Oracle("door", "weak", ("a",), sensor="door",
-                                   actuator=Actuator("switch", "p/set", "1", "0", "p", "1",
-                                                     "0")),))
+                   oracles=(Oracle("door", "weak", ("a",), sensor="door", actuator="switch",
+                                   switch={"type": "tasmota", "device": "p"}),))

@@ -14,13 +14,7 @@ from greenloc.controller import Controller
 from greenloc.envs import SensingEnv
 from greenloc.experiments.adaptive import run_episode
 from greenloc.hmm import GaussianHMM
-from greenloc.home.deployment import (
-    Actuator,
-    Deployment,
-    Oracle,
-    Timing,
-    write_deployment,
-)
+from greenloc.home.deployment import Deployment, Oracle, Timing, write_deployment
 from greenloc.home.folder import (
     Intervals,
     RecordingTables,
@@ -29,6 +23,7 @@ from greenloc.home.folder import (
     write_recording,
 )
 from greenloc.home.stream import SequenceStream, StreamSequence
+from greenloc.live.switches import Actuator, switched_by
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder, load_state, save_model_folder
 from greenloc.observations import symmetric_weak_table
 from greenloc.reestimate import PaperUpdate
@@ -65,7 +60,7 @@ def deployment(play_s: float = PLAY_S, door: bool = False,
                Oracle("camera:living", "hard", ("living",), active_w=4.0, standby_w=0.5,
                       switch_on_j=10.0),
                Oracle("pir:upstairs", "weak", ("hall", "bedroom")), *doors)
-    oracles = tuple(replace(o, actuator=(actuators or {}).get(o.name, o.actuator))
+    oracles = tuple(switched_by(o, actuators[o.name]) if o.name in (actuators or {}) else o
                     for o in oracles)
     return Deployment(
         name="testhome", locations=LOCATIONS, coords_m=COORDS, ap_names=APS,

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from greenloc.energy import deployment_energy_model, oracle_energy_j
 from greenloc.errors import GreenlocError
-from greenloc.home.deployment import Actuator, write_deployment
+from greenloc.home.deployment import write_deployment
 from greenloc.live.actuators import (
     Booking,
     Switchboard,
@@ -26,6 +26,7 @@ from greenloc.live.actuators import (
 )
 from greenloc.live.config import live_config
 from greenloc.live.stats import Stats
+from greenloc.live.switches import Actuator, actuators
 from tests.live import synth
 from tests.live.test_broker import assert_same_as_batch
 from tests.live.test_engine import _Loop, _plays
@@ -213,7 +214,7 @@ def test_a_deployment_with_plugs_is_written_and_read(tmp_path: Path) -> None:
     from greenloc.home.deployment import read_deployment
     dep = synth.deployment(actuators={"camera:kitchen": TASMOTA, "camera:living": ZIGBEE})
     again = read_deployment(write_deployment(dep, tmp_path / "deployment.toml"))
-    assert [o.actuator for o in again.oracles] == [TASMOTA, ZIGBEE, Actuator("never")]
+    assert list(actuators(again).values()) == [TASMOTA, ZIGBEE, Actuator("never")]
 
 
 def test_serve_refuses_a_camera_switched_two_ways_before_writing(home: dict[str, Path],

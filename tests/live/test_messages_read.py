@@ -9,12 +9,12 @@ from datetime import datetime
 
 import pytest
 
-from greenloc.home.deployment import Actuator
 from greenloc.live.actuators import Switchboard, build_switches
 from greenloc.live.adapters import REASONS, Inbox
 from greenloc.live.config import live_config
 from greenloc.live.messages import Reject, clock_text, message_time, span_text
 from greenloc.live.stats import Stats
+from greenloc.live.switches import Actuator
 from greenloc.live.topics import DeviceFilter
 from tests.live import synth
 

@@ -164,9 +164,9 @@ def test_a_day_long_correction_is_taken() -> None:
 
 
 def test_a_switch_state_nested_too_deep_is_ignored() -> None:
-    from greenloc.home.deployment import Actuator
     from greenloc.live.actuators import Switchboard
     from greenloc.live.stats import Stats
+    from greenloc.live.switches import Actuator
 
     zigbee = Actuator("switch", "zigbee2mqtt/plug/set", '{"state": "ON"}', '{"state": "OFF"}',
                       "zigbee2mqtt/plug", "ON", "OFF", "state")

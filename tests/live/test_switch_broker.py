@@ -20,8 +20,8 @@ import pytest
 from paho.mqtt.enums import CallbackAPIVersion
 
 from greenloc.energy import deployment_energy_model, play_energy
-from greenloc.home.deployment import Actuator
 from greenloc.live.checkpoint import safe_name
+from greenloc.live.switches import Actuator
 from tests.live import synth
 from tests.live.conftest import (
     ACL,

@@ -46,8 +46,6 @@ from greenloc.home.csvfile import (
 )
 from greenloc.home.deployment import (
     DEPLOYMENT_FILE,
-    SWITCH_PRESETS,
-    Actuator,
     Deployment,
     Oracle,
     write_deployment,
@@ -220,14 +218,17 @@ def _names(argument: str, names: Sequence[str] | None, valid: Sequence[str],
 
 SPHERE_ACTUATOR = "tasmota"
 """How the SPHERE oracles are switched: each sensor node behind a plug (a Tasmota
-switch, ``cmnd/sphere_<sensor>/POWER``), so that off cuts the whole node, as the paper
-books it; the plugs' names serve replays of converted SPHERE into ``greenloc serve``."""
+switch, ``cmnd/sphere_<sensor>/POWER``, the live service's convention
+``greenloc.live.switches.SWITCH_PRESETS``), so that off cuts the whole node, as the
+paper books it; the plugs' names serve replays of converted SPHERE into
+``greenloc serve``."""
 
 
-def sphere_actuator(sensor: str) -> Actuator:
-    """The plug of SPHERE sensor node ``sensor`` (:data:`SPHERE_ACTUATOR`)."""
+def sphere_switch(sensor: str) -> dict[str, str]:
+    """The plug of SPHERE sensor node ``sensor`` as ``deployment.toml`` describes it
+    (:data:`SPHERE_ACTUATOR` and the device's name)."""
     device = "sphere_" + "".join(c if c.isalnum() else "_" for c in sensor)
-    return Actuator("switch", **SWITCH_PRESETS[SPHERE_ACTUATOR](device))
+    return {"type": SPHERE_ACTUATOR, "device": device}
 
 
 def sphere_oracles(house: House | None = None, cameras: Sequence[str] | None = None,
@@ -264,10 +265,10 @@ def sphere_oracles(house: House | None = None, cameras: Sequence[str] | None = N
              if k.startswith(CAMERA_PREFIX)]
     oracles = [Oracle(name=CAMERA_PREFIX + cam, kind="hard", sensor="camera",
                       covers=(house.oracle_locations[CAMERA_PREFIX + cam],),
-                      actuator=sphere_actuator(f"camera_{cam}"))
+                      actuator="switch", switch=sphere_switch(f"camera_{cam}"))
                for cam in _names("cameras", cameras, known, "cameras")]
     oracles += [Oracle(name=PIR_PREFIX + room, kind="weak", sensor="pir", covers=(room,),
-                       actuator=sphere_actuator(f"pir_{room}"))
+                       actuator="switch", switch=sphere_switch(f"pir_{room}"))
                 for room in _names("pir_rooms", pir_rooms, house.locations, "rooms")]
     return tuple(oracles)
 

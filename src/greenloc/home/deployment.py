@@ -109,142 +109,58 @@ def play_windows(play_seconds: float, window_seconds: float) -> int:
 
 # ----------------------------------------------------------------------------- actuators
 
-SWITCH_KEYS = ("command_topic", "payload_on", "payload_off", "state_topic", "state_on",
-               "state_off", "state_key")
-"""The keys of an MQTT switch (``actuator = { type = "switch", ... }``)."""
-SWITCH_PRESETS: dict[str, Callable[[str], dict[str, str]]] = {
-    "tasmota": lambda device: {
-        "command_topic": f"cmnd/{device}/POWER", "payload_on": "ON", "payload_off": "OFF",
-        "state_topic": f"stat/{device}/POWER", "state_on": "ON", "state_off": "OFF",
-        "state_key": ""},
-    "zigbee2mqtt": lambda device: {
-        "command_topic": f"zigbee2mqtt/{device}/set", "payload_on": '{"state": "ON"}',
-        "payload_off": '{"state": "OFF"}', "state_topic": f"zigbee2mqtt/{device}",
-        "state_on": "ON", "state_off": "OFF", "state_key": "state"},
-}
-"""MQTT switches by their firmware's conventions, from the device's topic name: a Tasmota
-plug (``cmnd/<device>/POWER`` with ``ON``/``OFF``, its state on ``stat/<device>/POWER``)
-and a Zigbee2MQTT plug (``zigbee2mqtt/<device>/set`` with ``{"state": "ON"}``, its state
-the ``state`` of the JSON on ``zigbee2mqtt/<device>``)."""
-TOPIC_WILDCARDS = re.compile(r"[+#\x00]")
-"""What an MQTT topic name (not a filter) must not hold: its wildcards and NUL."""
+NAMED_ACTUATORS = tuple(a for a in ACTUATOR_TYPES if a != "switch")
+"""The actuators an oracle names alone (``actuator = "frigate_detect"``); any other is a
+switch (a plug), described by its table or a convention's name, which the live service
+reads (``greenloc.live.switches``)."""
 
 
-@dataclass(frozen=True)
-class Actuator:
-    """How an oracle is switched on and off (``actuator`` of an ``[[oracles]]`` entry).
-
-    Attributes
-    ----------
-    type : {"frigate_detect", "frigate_camera", "switch", "never"}
-        ``frigate_detect``: the object detection of the oracle's Frigate camera
-        (``frigate/<camera>/detect/set``, confirmed by ``.../detect/state``): off, only the
-        detector's inference stops. ``frigate_camera``: Frigate's whole processing of the
-        camera (``frigate/<camera>/enabled/set`` and ``.../enabled/state``): off, its
-        decoding and detection stop. ``switch``: an MQTT switch (a smart plug) that powers
-        the whole camera or sensor: the topics and payloads below. ``never``: not switched,
-        always on (its energy is fixed).
-    command_topic, payload_on, payload_off : str
-        A switch's command topic and the payloads that turn it on and off.
-    state_topic, state_on, state_off : str
-        The topic on which the switch reports its state, and the states on and off.
-    state_key : str
-        The key of the state in a JSON state payload (``""``: the whole payload is the
-        state).
-    """
-
-    type: str = "never"
-    command_topic: str = ""
-    payload_on: str = ""
-    payload_off: str = ""
-    state_topic: str = ""
-    state_on: str = ""
-    state_off: str = ""
-    state_key: str = ""
-
-    def to_toml(self) -> str | dict[str, str]:
-        """The value of ``actuator`` in ``deployment.toml``."""
-        if self.type != "switch":
-            return self.type
-        return {"type": "switch", **{k: getattr(self, k) for k in SWITCH_KEYS}}
-
-
-def default_actuator(kind: str, sensor: str) -> Actuator:
+def default_actuator(kind: str, sensor: str) -> str:
     """The actuator of an oracle that names none: a hard camera's Frigate detection (what
     the live service always switched), ``never`` for the others (a PIR or a door contact
     the service cannot switch)."""
-    return Actuator("frigate_detect" if (kind, sensor) == ("hard", "camera") else "never")
+    return "frigate_detect" if (kind, sensor) == ("hard", "camera") else "never"
 
 
-def check_actuator(actuator: Actuator, kind: str, sensor: str, where: str) -> None:
-    """The rules of an oracle's actuator (``where`` names the entry and its key)."""
-    if actuator.type not in ACTUATOR_TYPES:
+def check_actuator(actuator: str, switch: object, kind: str, sensor: str, where: str) -> None:
+    """The format's rules of an oracle's actuator (``where`` names the entry and its key):
+    its type, what it can switch, and a switch's description beside a ``switch`` only.
+    The switch's own keys are the live service's (``greenloc.live.switches``)."""
+    if actuator not in ACTUATOR_TYPES:
         raise GreenlocError(f"{where}: actuator type must be one of "
-                            f"{', '.join(map(repr, ACTUATOR_TYPES))} (or a switch preset "
-                            f"{', '.join(map(repr, SWITCH_PRESETS))}), got {actuator.type!r}")
-    if actuator.type.startswith("frigate_") and (kind, sensor) != ("hard", "camera"):
-        raise GreenlocError(f"{where}: {actuator.type!r} switches a Frigate camera; this oracle "
+                            f"{', '.join(map(repr, ACTUATOR_TYPES))}, got {actuator!r}")
+    if actuator.startswith("frigate_") and (kind, sensor) != ("hard", "camera"):
+        raise GreenlocError(f"{where}: {actuator!r} switches a Frigate camera; this oracle "
                             f"is a {kind} {sensor}: use 'switch' (a plug) or 'never'")
-    if sensor == "door" and actuator.type != "never":
+    if sensor == "door" and actuator != "never":
         raise GreenlocError(f"{where}: a door contact runs on its battery and cannot be "
                             "switched: actuator must be 'never'")
-    if actuator.type != "switch":
-        if any(getattr(actuator, k) for k in SWITCH_KEYS):
-            raise GreenlocError(f"{where}: {', '.join(SWITCH_KEYS)} belong to a 'switch' "
-                                f"actuator, not to {actuator.type!r}")
-        return
-    for key in SWITCH_KEYS:
-        value = getattr(actuator, key)
-        if not isinstance(value, str) or (not value and key != "state_key"):
-            raise GreenlocError(f"{where}: a switch needs {key} (a non-empty string), got "
-                                f"{value!r}")
-    for key in ("command_topic", "state_topic"):
-        if TOPIC_WILDCARDS.search(getattr(actuator, key)):
-            raise GreenlocError(f"{where}: {key} {getattr(actuator, key)!r} must be one MQTT "
-                                "topic, without '+', '#' or NUL")
-    if actuator.command_topic == actuator.state_topic:
-        raise GreenlocError(f"{where}: command_topic and state_topic are both "
-                            f"{actuator.command_topic!r}; the service would take its own "
-                            "command for the switch's confirmation")
-    if actuator.payload_on == actuator.payload_off or actuator.state_on == actuator.state_off:
-        raise GreenlocError(f"{where}: a switch's on and off payloads (and states) must differ")
+    if (actuator == "switch") != (switch is not None):
+        raise GreenlocError(f"{where}: a switch (and only a switch) is described by its "
+                            f"table or a convention's name, got actuator {actuator!r} with "
+                            f"switch {switch!r}")
+    if switch is not None and not isinstance(switch, str | dict):
+        raise GreenlocError(f"{where}: a switch is described by a table or a convention's "
+                            f"name, got {switch!r}")
 
 
-def _actuator(value: object, where: str) -> Actuator:
-    """An ``actuator`` value of ``deployment.toml``: a type name, or a table."""
+def _actuator(value: object, where: str) -> tuple[str, str | dict[str, Any] | None]:
+    """An ``actuator`` value of ``deployment.toml``: its type and, for a switch, the value
+    as written (a convention's name or a table, read by the live service)."""
     if isinstance(value, str):
-        if value in SWITCH_PRESETS or value == "switch":
-            raise GreenlocError(f"{where}: {value!r} needs its device: write actuator = "
-                                f"{{ type = {value!r}, "
-                                + ("device = \"<plug>\" }" if value != "switch"
-                                   else ", ".join(f"{k} = ..." for k in SWITCH_KEYS) + " }"))
-        return Actuator(value)
+        return (value, None) if value in NAMED_ACTUATORS else ("switch", value)
     if not isinstance(value, dict):
         raise GreenlocError(f"{where}: actuator must be a type name or a table, got {value!r}")
-    table = dict(value)
-    kind = table.pop("type", None)
+    kind = value.get("type")
     if not isinstance(kind, str):
         raise GreenlocError(f"{where}: actuator needs a type (a name), got {kind!r}")
-    if kind in SWITCH_PRESETS:
-        device = table.pop("device", None)
-        if table:
-            raise GreenlocError(f"{where}: unknown key(s) {', '.join(sorted(table))}; a "
-                                f"{kind} switch takes type and device")
-        if not isinstance(device, str) or not device or "/" in device \
-                or TOPIC_WILDCARDS.search(device):
-            raise GreenlocError(f"{where}: device must be the {kind} device's topic name (one "
-                                f"topic level), got {device!r}")
-        return Actuator("switch", **SWITCH_PRESETS[kind](device))
-    if kind != "switch":
-        if table:
+    if kind in NAMED_ACTUATORS:
+        others = sorted(k for k in value if k != "type")
+        if others:
             raise GreenlocError(f"{where}: actuator {kind!r} takes no other key, got "
-                                f"{', '.join(sorted(table))}")
-        return Actuator(kind)
-    unknown = sorted(set(table) - set(SWITCH_KEYS))
-    if unknown:
-        raise GreenlocError(f"{where}: unknown key(s) {', '.join(unknown)}; a switch takes "
-                            f"type, {', '.join(SWITCH_KEYS)}")
-    return Actuator("switch", **{k: table.get(k, "") for k in SWITCH_KEYS})
+                                f"{', '.join(others)}")
+        return kind, None
+    return "switch", copy.deepcopy(value)
 
 
 # ----------------------------------------------------------------------------- parts
@@ -272,10 +188,16 @@ class Oracle:
         default power figures; ``""`` (the default) stands for the type of its
         kind (:data:`DEFAULT_SENSOR`: a camera for a hard oracle, a PIR for a
         weak one) and is replaced by it.
-    actuator : Actuator or None
-        How the sensor is switched; None (the default) stands for the default of its kind
-        and type (:func:`default_actuator`) and is replaced by it. Its type chooses which
-        part of the sensor's power switching it off cuts (``greenloc.energy``).
+    actuator : {"frigate_detect", "frigate_camera", "switch", "never"}
+        What switches the sensor (``greenloc.energy.ACTUATOR_TYPES``), which chooses the
+        part of its power that switching it off cuts (``greenloc.energy``); ``""`` (the
+        default) stands for the default of its kind and type (:func:`default_actuator`)
+        and is replaced by it.
+    switch : str or dict or None
+        For a ``switch``: the switch as ``deployment.toml`` describes it, a table (its
+        topics and payloads, or a convention and its device) or a convention's name,
+        read and checked by the live service (``greenloc.live.switches``); None for
+        the other actuators.
     """
 
     name: str
@@ -285,7 +207,8 @@ class Oracle:
     standby_w: float | None = None
     switch_on_j: float | None = None
     sensor: str = ""
-    actuator: Actuator | None = None
+    actuator: str = ""
+    switch: str | dict[str, Any] | None = field(default=None, hash=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.covers, str):
@@ -294,14 +217,13 @@ class Oracle:
         object.__setattr__(self, "covers", tuple(self.covers))
         if self.sensor == "" and self.kind in DEFAULT_SENSOR:
             object.__setattr__(self, "sensor", DEFAULT_SENSOR[self.kind])
-        if self.actuator is None:
+        if self.actuator == "":
             object.__setattr__(self, "actuator", default_actuator(self.kind, self.sensor))
 
     @property
     def actuator_type(self) -> str:
-        """How the sensor is switched (:attr:`Actuator.type`)."""
-        assert self.actuator is not None
-        return self.actuator.type
+        """What switches the sensor (:attr:`actuator`), as ``greenloc.energy`` reads it."""
+        return self.actuator
 
     @property
     def is_hard(self) -> bool:
@@ -527,7 +449,9 @@ class Deployment:
         n, m = len(self.locations), len(self.ap_names)
         set_(self, "floors", tuple(self.floors) if self.floors else ("",) * n)
         set_(self, "ap_positions_m", tuple(self.ap_positions_m) or (None,) * m)
-        _check_deployment(self, _where if _where is not None else _plain_where(self.name))
+        locate = _where if _where is not None else _plain_where(self.name)
+        set_(self, "_locate", locate)
+        _check_deployment(self, locate)
         coords = np.array(self.coords_m, dtype=np.float64)
         if coords.shape != (n, 3) or not np.isfinite(coords).all():
             raise GreenlocError(f"deployment {self.name!r}: coords_m must be finite with shape "
@@ -561,6 +485,15 @@ class Deployment:
         """Number of locations N."""
         return len(self.locations)
 
+    def locate(self, table: str | None, index: int | None = None, key: str | None = None,
+               label: str | None = None, *, short: bool = False) -> str:
+        """The prefix of a message about ``key`` of a table (the ``index``-th entry of an
+        array of tables, called ``label``): the file and, when it can be found, the line
+        for a deployment read from a file, else the deployment's name; as the reader's
+        own messages, for the checks of other layers (the live service's switches)."""
+        where: Where = self._locate  # type: ignore[attr-defined]
+        return where(table, index, key, label, short=short)
+
     @property
     def oracle_info(self) -> list[tuple[str, str, tuple[str, ...]]]:
         """``(name, kind, covers)`` of each oracle, in file order: what a model folder
@@ -575,8 +508,9 @@ class Deployment:
         if unknown:
             raise GreenlocError(f"deployment {self.name!r} has no oracle(s) "
                                 f"{', '.join(unknown)} to keep on")
-        return replace(self, oracles=tuple(replace(o, actuator=Actuator("never"))
-                                           if o.name in names else o for o in self.oracles))
+        return replace(self, oracles=tuple(replace(o, actuator="never", switch=None)
+                                           if o.name in names else o for o in self.oracles),
+                       _where=self.locate)
 
     @property
     def hard_oracles(self) -> tuple[Oracle, ...]:
@@ -620,8 +554,9 @@ class Deployment:
             doc["oracles"] = [
                 {"name": o.name, "kind": o.kind, "sensor": o.sensor, "covers": list(o.covers),
                  **{k: getattr(o, k) for k in _POWER_KEYS if getattr(o, k) is not None},
-                 **({} if o.actuator == default_actuator(o.kind, o.sensor) or o.actuator is None
-                    else {"actuator": o.actuator.to_toml()})}
+                 **({} if o.switch is None and o.actuator == default_actuator(o.kind, o.sensor)
+                    else {"actuator": o.actuator if o.switch is None
+                          else copy.deepcopy(o.switch)})}
                 for o in self.oracles]
         if self.controller:
             doc["controller"] = copy.deepcopy(self.controller)
@@ -719,10 +654,8 @@ def _check_deployment(d: Deployment, where: Where) -> None:
             if value is not None:
                 _number(value, where("oracles", i, key, o.name), key, minimum=0.0,
                         limit=POWER_LIMITS[key])
-        if not isinstance(o.actuator, Actuator):
-            raise GreenlocError(f"{where('oracles', i, 'actuator', o.name)}: actuator must be "
-                                f"an Actuator, got {o.actuator!r}")
-        check_actuator(o.actuator, o.kind, o.sensor, where("oracles", i, "actuator", o.name))
+        check_actuator(o.actuator, o.switch, o.kind, o.sensor,
+                       where("oracles", i, "actuator", o.name))
 
 
 def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
@@ -829,10 +762,10 @@ def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
                 f"{where('oracles', i, 'sensor', label)}: sensor must be one of "
                 f"{', '.join(map(repr, SENSOR_TYPES))} (the physical sensor type), "
                 f"got {sensor!r}")
-        actuator = (_actuator(entry["actuator"], where("oracles", i, "actuator", label))
-                    if "actuator" in entry else None)
+        actuator, switch = (_actuator(entry["actuator"], where("oracles", i, "actuator", label))
+                            if "actuator" in entry else ("", None))
         oracles.append(Oracle(name=entry["name"], kind=entry["kind"], covers=tuple(covers),
-                              sensor=sensor, actuator=actuator, **power))
+                              sensor=sensor, actuator=actuator, switch=switch, **power))
 
     controller = _table(doc, "controller", where(None))
     method = _table(doc, "method", where(None))

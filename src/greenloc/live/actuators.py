@@ -34,6 +34,7 @@ from greenloc.home.deployment import Deployment
 from greenloc.live.adapters import Inbox
 from greenloc.live.config import SAFE_STATES, LiveConfig, camera_oracles
 from greenloc.live.stats import Stats
+from greenloc.live.switches import actuators
 from greenloc.live.topics import DeviceFilter, Template, filter_matches, filters_overlap
 
 Publish = Callable[..., None]
@@ -193,17 +194,18 @@ def build_switches(config: LiveConfig, deployment: Deployment,
     Raises
     ------
     GreenlocError
-        When the oracles of one Frigate camera name different actuators, one plug's
-        oracles name different payloads, a topic is two switches' (or one's command and
-        another's state), or a switch's topic is one the service uses for another
-        purpose (:func:`service_topics`).
+        For an oracle's switch that is not one (:func:`greenloc.live.switches.actuators`:
+        the file, the line and the oracle named), when the oracles of one Frigate camera
+        name different actuators, one plug's oracles name different payloads, a topic is
+        two switches' (or one's command and another's state), or a switch's topic is one
+        the service uses for another purpose (:func:`service_topics`).
     """
     where = where or f"deployment {deployment.name!r}"
-    oracle = {o.name: o for o in deployment.oracles}
+    actuator_of = actuators(deployment)
     out: dict[str, Switch] = {}
     uses: list[_Use] = []
     for camera, names in sorted(camera_oracles(config, deployment).items()):
-        kinds = {oracle[n].actuator for n in names}
+        kinds = {actuator_of[n] for n in names}
         if len(kinds) > 1:
             raise GreenlocError(
                 f"{where}: the oracles of Frigate camera {camera!r} "
@@ -212,7 +214,6 @@ def build_switches(config: LiveConfig, deployment: Deployment,
         if set(names) & set(config.exclude):
             continue
         actuator = kinds.pop()
-        assert actuator is not None
         if actuator.type in _FRIGATE_KEYS:
             keys = _FRIGATE_KEYS[actuator.type]
             command, state = (Template(getattr(config, k)).fill(camera=camera) for k in keys)
@@ -223,17 +224,15 @@ def build_switches(config: LiveConfig, deployment: Deployment,
                              f"actuator {actuator.type!r}, [live] {key})"))
     plugs: dict[str, list[str]] = {}
     for o in deployment.oracles:
-        if o.actuator is not None and o.actuator.type == "switch" and \
-                o.name not in config.exclude:
-            plugs.setdefault(o.actuator.command_topic, []).append(o.name)
+        if actuator_of[o.name].type == "switch" and o.name not in config.exclude:
+            plugs.setdefault(actuator_of[o.name].command_topic, []).append(o.name)
     for topic, names in plugs.items():
-        actuators = {oracle[n].actuator for n in names}
-        if len(actuators) > 1:
+        described = {actuator_of[n] for n in names}
+        if len(described) > 1:
             raise GreenlocError(f"{where}: the oracles {', '.join(names)} "
                                 f"share the command topic {topic!r} with different payloads or "
                                 "state topics: describe the plug once, the same way")
-        a = actuators.pop()
-        assert a is not None
+        a = described.pop()
         out[topic] = Switch(topic, "switch", topic, a.payload_on, a.payload_off, a.state_topic,
                             a.state_on, a.state_off, a.state_key, tuple(names),
                             _safe(config, names))

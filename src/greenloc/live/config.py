@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from greenloc.errors import GreenlocError
-from greenloc.home.deployment import TOPIC_WILDCARDS, Deployment
+from greenloc.home.deployment import Deployment
+from greenloc.live.switches import TOPIC_WILDCARDS
 
 SAFE_STATES = ("on", "off", "leave")
 """A switch's state on stop (``[live] safe_state``), in order of precedence."""
