@@ -168,9 +168,12 @@ class ReferenceErrors:
                                for key in by_kind[0]})
         if peers:
             distances = distance_matrix_m(source.state_coords_m)
+            # a peer classifies each window on its own: all the plays' windows in one call
+            ends = np.cumsum([p.n_steps for p in plays])[:-1]
+            windows = np.concatenate([p.rss_dbm for p in plays])
             for name, predict in peers.items():
                 err_col, acc_col = peer_columns(name)
-                predicted = [np.asarray(predict(p.rss_dbm), dtype=np.int64) for p in plays]
+                predicted = np.split(np.asarray(predict(windows), dtype=np.int64), ends)
                 errors[err_col] = np.array([mean_distance_m(distances, pred, p.true_states)
                                             for pred, p in zip(predicted, plays, strict=True)])
                 errors[acc_col] = np.array([room_accuracy(pred, p.true_states)
