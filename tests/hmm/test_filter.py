@@ -66,14 +66,18 @@ def test_filter_with_hearing_equals_batch_posterior(seed: int, n_states: int, n_
             again.step(x)
         np.testing.assert_array_equal(filt.alpha, again.alpha)
     if n_aps > 1:  # an unmodelled AP stays out, heard or not
-        model.means_[:, 0] = np.nan
+        means = model.means_.copy()
+        means[:, 0] = np.nan  # parameters are read-only: a change is a new array
+        model.means_ = means
         _check_window_by_window(model, X)
 
 
 def test_unmodelled_ap_is_left_out_as_in_the_engine() -> None:
     rng = np.random.default_rng(3)
     model = random_model(rng, 4, 3)
-    model.means_[:, 2] = np.nan
+    means = model.means_.copy()
+    means[:, 2] = np.nan
+    model.means_ = means
     X = model.sample(20, rng=4)[0]
     X[:, 2] = rng.uniform(-90, -40, 20)
     _check_window_by_window(model, X)

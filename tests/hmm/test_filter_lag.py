@@ -187,7 +187,9 @@ def test_the_stretch_is_let_go_once_every_modelled_ap_has_heard() -> None:
     rng = np.random.default_rng(6)
     model = random_model(rng, 3, 3)
     model = model.with_params(hearprob=rng.uniform(0.1, 0.9, (3, 3)))
-    model.means_[:, 2] = np.nan  # unmodelled: never awaited
+    means = model.means_.copy()
+    means[:, 2] = np.nan  # unmodelled: never awaited
+    model.means_ = means
     smoother = FixedLagSmoother(model, 2)
     X = model.sample(40, rng=7)[0]
     X[:10, 1] = np.nan

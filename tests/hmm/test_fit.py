@@ -227,6 +227,8 @@ def test_fit_single_array_and_copy() -> None:
     model = GaussianHMM().fit(X, s)
     assert model.n_states == 3
     twin = model.copy()
-    twin.means_[0, 0] += 1.0
+    twin.means_ = twin.means_ + 1.0
     assert model.means_[0, 0] != twin.means_[0, 0]
+    with pytest.raises(ValueError, match="read-only"):  # no edit in place
+        twin.means_[0, 0] += 1.0
     assert repr(model) == "GaussianHMM(n_states=3, n_aps=3)"

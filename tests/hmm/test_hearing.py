@@ -147,7 +147,7 @@ def test_copy_with_params_and_settings_carry_the_hearing() -> None:
     twin = model.copy()
     assert twin.missing == "hear"
     np.testing.assert_array_equal(twin.hearprob_, model.hearprob_)
-    assert twin.hearprob_ is not model.hearprob_
+    assert not twin.hearprob_.flags.writeable  # read-only, so sharing it is safe
     moved = model.with_params(means=model.means_ + 1.0)
     np.testing.assert_array_equal(moved.hearprob_, model.hearprob_)
     assert GaussianHMM(**model.settings()).missing == "hear"

@@ -79,9 +79,8 @@ def test_parameters_set_directly_are_checked_at_use() -> None:
     assert isinstance(model.transmat_, np.ndarray) and model.transmat_.dtype == np.float64
     model.means_ = np.asfortranarray(MEANS.astype(np.int64))  # converted too
     np.testing.assert_allclose(model.predict_proba(X), _good().predict_proba(X), atol=1e-15)
-    model.stds_ = "four"  # type: ignore[assignment]
     with pytest.raises(GreenlocError, match="stds_ must be a numeric array"):
-        model.score(X)
+        model.stds_ = "four"  # refused when set
 
 
 def test_unfitted_model_raises() -> None:
@@ -156,3 +155,30 @@ def test_batch_evidence_must_match_the_batch() -> None:
 
 def test_the_error_is_a_value_error() -> None:
     assert issubclass(GreenlocError, ValueError)
+
+
+def test_parameters_are_checked_once_after_a_change(monkeypatch: pytest.MonkeyPatch) -> None:
+    from greenloc.hmm import model as model_module
+
+    calls: list[int] = []
+    real = model_module.check_params
+
+    def counting(*args: object) -> None:
+        calls.append(1)
+        real(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(model_module, "check_params", counting)
+    model = _good()
+    assert len(calls) == 1  # from_params checks
+    X = np.full((4, 2), -60.0)
+    for _ in range(3):
+        model.predict_proba(X)
+        model.score(X)
+    assert len(calls) == 1  # not on every call
+    model.transmat_ = TRANS
+    model.predict_proba(X)
+    model.predict_proba(X)
+    assert len(calls) == 2  # once after the change
+    model.missing = "hear"  # a setting the check depends on
+    with pytest.raises(GreenlocError, match="has no hearprob_"):
+        model.predict_proba(X)

@@ -6,7 +6,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from greenloc.errors import GreenlocError
-from greenloc.hmm import _kernels
 
 _ROW_TOL = 1e-8
 
@@ -23,9 +22,6 @@ def check_params(startprob: NDArray[np.float64], transmat: NDArray[np.float64],
         raise GreenlocError(f"means_ must be ({n}, n_aps), got {means.shape}")
     if stds.shape != means.shape:
         raise GreenlocError(f"stds_ must have the shape of means_ {means.shape}, got {stds.shape}")
-    if _all_float64_c(startprob, transmat, means, stds) and _kernels.params_valid(
-            startprob, transmat, means, stds, _ROW_TOL):
-        return  # the compiled pass found nothing wrong; the checks below say what is
     for name, p in (("startprob_", startprob), ("transmat_", transmat)):
         if not np.all(np.isfinite(p)) or (p < 0).any():
             raise GreenlocError(f"{name} must hold finite non-negative probabilities")
@@ -59,10 +55,6 @@ def check_hearprob(hearprob: NDArray[np.float64], means: NDArray[np.float64]) ->
     if not np.all((used > 0.0) & (used < 1.0)):
         raise GreenlocError("hearprob_ must hold probabilities strictly between 0 and 1 "
                             "(a reading heard or missed must not rule a state out)")
-
-
-def _all_float64_c(*arrays: NDArray[np.float64]) -> bool:
-    return all(a.dtype == np.float64 and a.flags.c_contiguous for a in arrays)
 
 
 def as_batch(X: ArrayLike, n_aps: int) -> tuple[NDArray[np.float64], bool]:

@@ -28,6 +28,40 @@ model of hmmlearn and the paper); ``"hear"``, evidence (the state's probability 
 the AP misses the wearable, ``1 - hearprob_``)."""
 
 
+_CHECKED = "_checked_for"
+"""Key of the model's ``__dict__``: the ``missing`` its parameters were last checked for,
+absent when a parameter changed since."""
+
+
+class _Parameter:
+    """A model parameter (``means_`` ...): stored as a read-only C-contiguous float64
+    array, so that every change goes through here and marks the model for a check."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, model: Any, owner: type | None = None) -> Any:
+        if model is None:
+            return self
+        try:
+            return model.__dict__[self.name]
+        except KeyError:
+            raise AttributeError(self.name) from None
+
+    def __set__(self, model: Any, value: ArrayLike) -> None:
+        if isinstance(value, np.ndarray) and value.dtype == np.float64 and \
+                value.flags.c_contiguous and not value.flags.writeable and value.base is None:
+            array = value  # another model's: read-only, so it can be shared
+        else:
+            try:
+                array = np.array(value, dtype=np.float64, order="C")
+            except (TypeError, ValueError) as exc:
+                raise GreenlocError(f"{self.name} must be a numeric array: {exc}") from None
+            array.flags.writeable = False
+        model.__dict__[self.name] = array
+        model.__dict__.pop(_CHECKED, None)
+
+
 class GaussianHMM:
     """HMM over locations with independent Gaussian RSS emissions per access point.
 
@@ -76,6 +110,10 @@ class GaussianHMM:
 
     Notes
     -----
+    A parameter set directly (``model.transmat_ = ...``) is converted at once to a
+    read-only float64 array (a change is a new array, never an edit in place) and the
+    parameters are checked together once, before the next use: not on every call.
+
     ``X`` is one sequence of shape (T, M) or a batch (B, T, M) of equal-length
     sequences; NaN means the AP did not hear that packet and its term is left out
     of the emission likelihood for that step. ``evidence`` adds per-step per-state
@@ -83,11 +121,11 @@ class GaussianHMM:
     one state pins a hard oracle label, finite values carry a weak sensor.
     """
 
-    startprob_: FloatArray
-    transmat_: FloatArray
-    means_: FloatArray
-    stds_: FloatArray
-    hearprob_: FloatArray
+    startprob_ = _Parameter()
+    transmat_ = _Parameter()
+    means_ = _Parameter()
+    stds_ = _Parameter()
+    hearprob_ = _Parameter()
 
     def __init__(self, *, min_std_db: float = 1.0, smoothing: float = 1.0,
                  min_samples: int = 2, missing: str = "ignore",
@@ -124,12 +162,12 @@ class GaussianHMM:
         if hearprob is not None:
             kwargs.setdefault("missing", "hear")
         model = cls(**kwargs)
-        model.startprob_ = np.array(startprob, dtype=np.float64)
-        model.transmat_ = np.array(transmat, dtype=np.float64)
-        model.means_ = np.array(means, dtype=np.float64)
-        model.stds_ = np.array(stds, dtype=np.float64)
+        model.startprob_ = startprob
+        model.transmat_ = transmat
+        model.means_ = means
+        model.stds_ = stds
         if hearprob is not None:
-            model.hearprob_ = np.array(hearprob, dtype=np.float64)
+            model.hearprob_ = hearprob
         model.check()
         return model
 
@@ -177,30 +215,21 @@ class GaussianHMM:
         return int(self.means_.shape[1])
 
     def check(self) -> None:
-        """Validate the parameters; raise :class:`GreenlocError` saying what is wrong.
-
-        Parameters set directly (lists, integer or non-contiguous arrays) are first
-        converted to C-contiguous float64 arrays, the layout the kernels expect.
-        """
+        """Validate the parameters together; raise :class:`GreenlocError` saying what is
+        wrong. Inference runs it once after a parameter (or ``missing``) changes."""
         self._require_params()
-        names: tuple[str, ...] = ("startprob_", "transmat_", "means_", "stds_")
-        if self.missing == "hear":
-            if "hearprob_" not in self.__dict__:
-                raise GreenlocError('GaussianHMM(missing="hear") has no hearprob_: call fit() '
-                                    "or from_params(..., hearprob=...) first")
-            names += ("hearprob_",)
-        for name in names:
-            value = getattr(self, name)
-            if not (isinstance(value, np.ndarray) and value.dtype == np.float64
-                    and value.flags.c_contiguous):
-                try:
-                    value = np.ascontiguousarray(value, dtype=np.float64)
-                except (TypeError, ValueError) as exc:
-                    raise GreenlocError(f"{name} must be a numeric array: {exc}") from None
-                setattr(self, name, value)
+        if self.missing == "hear" and "hearprob_" not in self.__dict__:
+            raise GreenlocError('GaussianHMM(missing="hear") has no hearprob_: call fit() '
+                                "or from_params(..., hearprob=...) first")
         check_params(self.startprob_, self.transmat_, self.means_, self.stds_)
         if self.missing == "hear":
             check_hearprob(self.hearprob_, self.means_)
+        self.__dict__[_CHECKED] = self.missing
+
+    def _ensure_checked(self) -> None:
+        """:meth:`check`, unless nothing changed since the last one passed."""
+        if self.__dict__.get(_CHECKED) != self.missing:
+            self.check()
 
     def _require_params(self) -> None:
         if "stds_" in self.__dict__ and "means_" in self.__dict__ and \
@@ -301,7 +330,7 @@ class GaussianHMM:
     def sample(self, n_steps: int, rng: np.random.Generator | int | None = None
                ) -> tuple[FloatArray, IntArray]:
         """Draw one sequence: RSS (n_steps, M) in dBm and the states (n_steps,)."""
-        self.check()
+        self._ensure_checked()
         if n_steps < 1:
             raise GreenlocError(f"n_steps must be >= 1, got {n_steps!r}")
         gen = np.random.default_rng(rng)
@@ -387,7 +416,7 @@ class GaussianHMM:
 
     # ---------------------------------------------------------------- helpers
     def _prepare(self, X: ArrayLike) -> tuple[FloatArray, bool]:
-        self.check()
+        self._ensure_checked()
         return as_batch(X, self.n_aps)
 
     def _evidence(self, x: FloatArray, evidence: ArrayLike | None) -> FloatArray:
