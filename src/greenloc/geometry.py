@@ -8,6 +8,7 @@ location is right).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,3 +49,23 @@ def mean_distance_m(distances_m: FloatArray, predicted: NDArray[np.int64],
     if n == 0:
         return math.nan
     return float(distances_m[predicted[ok], reference[ok]].sum() / n)
+
+
+def mean_distances_m(distances_m: FloatArray, predicted: Sequence[NDArray[np.int64]],
+                     reference: Sequence[NDArray[np.int64]]) -> FloatArray:
+    """:func:`mean_distance_m` of each pair ``(predicted[i], reference[i])``, the same
+    values bit for bit; the pairs of one length with every step referenced (a
+    simulation's plays) in one pass."""
+    out = np.empty(len(predicted))
+    lengths = {len(r) for r in reference}
+    if len(lengths) == 1 and lengths != {0}:
+        ref = np.asarray(reference, dtype=np.int64)
+        full = (ref != NO_LABEL).all(axis=1)
+        pred = np.asarray(predicted, dtype=np.int64)
+        out[full] = distances_m[pred[full], ref[full]].sum(axis=1) / ref.shape[1]
+    else:
+        full = np.zeros(len(predicted), dtype=bool)
+    for i in np.flatnonzero(~full):
+        out[i] = mean_distance_m(distances_m, predicted[i], reference[i])
+    return out
+

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from greenloc.energy import EnergyModel, play_energy
 from greenloc.errors import GreenlocError
-from greenloc.geometry import distance_matrix_m, mean_distance_m
+from greenloc.geometry import distance_matrix_m, mean_distances_m
 from greenloc.hmm import GaussianHMM
 from greenloc.home.stream import SequenceStream
 from greenloc.localiser import AdaptiveLocaliser, Decoder
@@ -137,6 +137,7 @@ class ReferenceErrors:
             raise GreenlocError(f"unknown reference model(s) {unknown}; known: "
                                 f"{', '.join(REFERENCE_COLUMNS)}")
         plays = [source.play(i) for i in range(n_plays)]
+        truths = [p.true_states for p in plays]
         errors: dict[str, FloatArray] = {}
         for name, column in REFERENCE_COLUMNS.items():
             given = models.get(name)
@@ -154,8 +155,7 @@ class ReferenceErrors:
             predicted = [refs[id(m)].localise(p.rss_dbm)[0]
                          for m, p in zip(per_play, plays, strict=True)]
             distances = next(iter(refs.values())).distances_m
-            errors[column] = np.array([mean_distance_m(distances, pred, p.true_states)
-                                       for pred, p in zip(predicted, plays, strict=True)])
+            errors[column] = mean_distances_m(distances, predicted, truths)
             if accuracy:
                 errors[ACCURACY_COLUMNS[name]] = np.array([
                     room_accuracy(pred, p.true_states)
@@ -174,8 +174,7 @@ class ReferenceErrors:
             for name, predict in peers.items():
                 err_col, acc_col = peer_columns(name)
                 predicted = np.split(np.asarray(predict(windows), dtype=np.int64), ends)
-                errors[err_col] = np.array([mean_distance_m(distances, pred, p.true_states)
-                                            for pred, p in zip(predicted, plays, strict=True)])
+                errors[err_col] = mean_distances_m(distances, predicted, truths)
                 errors[acc_col] = np.array([room_accuracy(pred, p.true_states)
                                             for pred, p in zip(predicted, plays, strict=True)])
         return cls(errors, accuracy, room_kinds if accuracy else None)
@@ -222,13 +221,15 @@ def score_episode(infos: Sequence[Mapping[str, Any]], source: PlaySource,
     NaN; without ``energy`` the energy columns are NaN (no power model given).
     """
     energy_columns = dict(energy(infos)) if energy is not None else {}
+    truths = [source.play(int(info["play"])).true_states for info in infos]
+    errors = {column: mean_distances_m(distances_m, [info[key] for info in infos], truths)
+              for column, key in (("err_reinforced_m", "predicted"),
+                                  ("err_reinforced_rss_m", "predicted_rss"))}
     rows = []
-    for k, info in enumerate(infos):
-        play = source.play(int(info["play"]))
-        truth = play.true_states
+    for k, (info, truth) in enumerate(zip(infos, truths, strict=True)):
         row: dict[str, Any] = {c.name: info[c.name] for c in PLAY_COLUMNS if c.name in info}
-        row["err_reinforced_m"] = mean_distance_m(distances_m, info["predicted"], truth)
-        row["err_reinforced_rss_m"] = mean_distance_m(distances_m, info["predicted_rss"], truth)
+        row["err_reinforced_m"] = float(errors["err_reinforced_m"][k])
+        row["err_reinforced_rss_m"] = float(errors["err_reinforced_rss_m"][k])
         if references is not None and references.accuracy:
             for column in SYSTEM_ACCURACY:
                 predicted = np.asarray(info[_PREDICTION[column]])

@@ -199,20 +199,23 @@ class GaussianHMM:
             hearprob=hear, **settings)
 
     def copy(self) -> GaussianHMM:
-        """An independent copy (parameters copied, not shared)."""
+        """An independent copy (it shares the read-only parameter arrays: neither model
+        can change the other's)."""
         return self.with_params()
 
     @property
     def n_states(self) -> int:
         """Number of hidden states (locations)."""
-        self._require_params()
-        return int(self.startprob_.shape[0])
+        if _CHECKED not in self.__dict__:  # a checked model has every parameter
+            self._require_params()
+        return int(self.__dict__["startprob_"].shape[0])
 
     @property
     def n_aps(self) -> int:
         """Number of access points (emission dimensions)."""
-        self._require_params()
-        return int(self.means_.shape[1])
+        if _CHECKED not in self.__dict__:
+            self._require_params()
+        return int(self.__dict__["means_"].shape[1])
 
     def check(self) -> None:
         """Validate the parameters together; raise :class:`GreenlocError` saying what is

@@ -16,6 +16,7 @@ service drive it.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -207,7 +208,7 @@ class AdaptiveLocaliser:
         n_steps = x.shape[0]
         cameras = self._labels(oracle_states, n_steps, "oracle_states")
         corrected = self._labels(corrected_states, n_steps, "corrected_states")
-        n_corrected = int((corrected != NO_LABEL).sum())
+        n_corrected = 0 if corrected_states is None else int((corrected != NO_LABEL).sum())
         labels = with_corrections(cameras, corrected) if oracles_on else corrected
         error_prev = self.error_prev
         n_labels = int((labels != NO_LABEL).sum()) if oracles_on else 0
@@ -241,7 +242,7 @@ class AdaptiveLocaliser:
     def _labels(self, states: ArrayLike | None, n_steps: int, what: str) -> IntArray:
         """(T,) location labels of a play (``NO_LABEL`` where none), checked."""
         if states is None:
-            return np.full(n_steps, NO_LABEL, dtype=np.int64)
+            return _no_labels(n_steps)
         labels = np.asarray(states, dtype=np.int64)
         if labels.shape != (n_steps,):
             raise GreenlocError(f"{what} must have shape ({n_steps},), got {labels.shape}")
@@ -249,6 +250,14 @@ class AdaptiveLocaliser:
             raise GreenlocError(f"{what} must hold locations 0..{self.n_states - 1} or "
                                 f"{NO_LABEL} (none)")
         return labels
+
+
+@functools.lru_cache(maxsize=16)
+def _no_labels(n_steps: int) -> IntArray:
+    """(T,) ``NO_LABEL`` everywhere, read-only (shared by every play of that length)."""
+    labels = np.full(n_steps, NO_LABEL, dtype=np.int64)
+    labels.flags.writeable = False
+    return labels
 
 
 def posterior_of(posterior: FloatArray, states: IntArray) -> FloatArray:

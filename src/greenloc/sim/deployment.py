@@ -403,6 +403,7 @@ class SimulatedSource:
         object.__setattr__(self, "_seed_seq", as_seed_sequence(self.seed))
         object.__setattr__(self, "_mask", self.deployment.oracle_mask(self.coverage))
         object.__setattr__(self, "_paths", OrderedDict())
+        object.__setattr__(self, "_plays", OrderedDict())
 
     @property
     def state_coords_m(self) -> FloatArray:
@@ -440,8 +441,19 @@ class SimulatedSource:
 
         The states and RSS of the most recent plays are kept (shared with the
         sources made by :meth:`with_coverage`), so runs over the same plays at
-        several coverages or with several controllers draw each play once.
+        several coverages or with several controllers draw each play once; so are
+        the plays with this coverage's labels, which every controller then shares.
         """
+        plays: OrderedDict[int, Play] = self._plays  # type: ignore[attr-defined]
+        play = plays.get(index)
+        if play is None:
+            play = plays[index] = self._labelled(self._path(index))
+            if len(plays) > PLAY_CACHE_SIZE:
+                plays.popitem(last=False)
+        return play
+
+    def _path(self, index: int) -> Play:
+        """Play ``index`` with every oracle on (its states and RSS), drawn once."""
         paths: OrderedDict[int, Play] = self._paths  # type: ignore[attr-defined]
         base = paths.get(index)
         if base is None:
@@ -449,6 +461,10 @@ class SimulatedSource:
             paths[index] = base
             if len(paths) > PLAY_CACHE_SIZE:
                 paths.popitem(last=False)
+        return base
+
+    def _labelled(self, base: Play) -> Play:
+        """``base`` with the oracle labels of this source's coverage."""
         mask: NDArray[np.bool_] = self._mask  # type: ignore[attr-defined]
         oracle = np.where(mask[base.true_states], base.true_states, NO_LABEL).astype(np.int64)
         return replace(base, oracle_states=oracle)
