@@ -747,6 +747,7 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     from greenloc.hmm.kernel_cache import KernelCacheWarning
     from greenloc.live import ServeOptions
     from greenloc.live import serve as run_service
+    from greenloc.live.console import log_to_console
     from greenloc.localiser.bootstrap import BootstrapRule
 
     # the start-up log says where the kernels are cached (the state folder at the latest)
@@ -781,6 +782,7 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
                            username=username, password_file=password_file, insecure=insecure,
                            clock=clock, devices=ids, ca_file=ca_file,  # type: ignore[arg-type]
                            bootstrap=rule, prepare=_kernel_cache_in)
+    log_to_console("greenloc serve", timestamps=True)
     summary = run_service(options)
     plays = ", ".join(f"{d}: {n}" for d, n in summary["devices"].items()) or "none"
     click.echo(f"serve: stopped; plays per device: {plays}; accepted {summary['accepted']}, "
@@ -831,10 +833,12 @@ def replay(recording_dir: Path, deployment_file: Path, device: str, speed: float
     over the recording, at any speed.
     """
     from greenloc.live import ReplayOptions, replay_recording
+    from greenloc.live.console import log_to_console
 
     options = ReplayOptions(recording=recording_dir, deployment=deployment_file,
                             broker=broker, device=device, speed=speed, username=username,
                             password_file=password_file, insecure=insecure, ca_file=ca_file,
                             sync=not no_sync, sync_timeout_s=sync_timeout,
                             answer=not no_answer)
-    replay_recording(options, log=lambda line: click.echo(line, err=True))
+    log_to_console("replay", timestamps=False)
+    replay_recording(options)

@@ -48,7 +48,7 @@ def _board(live: dict[str, Any] | None = None,
     if live is not None:
         dep = replace(dep, live={**dep.live, **live})
     sent, lines = _Sent(), []
-    return Switchboard(live_config(dep), dep, sent, lines.append, Stats(lines.append)), sent, \
+    return Switchboard(live_config(dep), dep, sent, lines.append, Stats()), sent, \
         lines
 
 

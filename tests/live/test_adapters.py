@@ -252,7 +252,7 @@ def test_frigate_zones_map_to_their_own_oracles() -> None:
     from greenloc.live.stats import Stats
     sent: list[tuple[str, str]] = []
     Switchboard(cfg, dep, lambda t, p, **_: sent.append((t, p)), lambda _l: None,
-                Stats(lambda _l: None)).switch(True, 0.0)
+                Stats()).switch(True, 0.0)
     assert sent == [("frigate/kitchen_cam/detect/set", "ON")]  # the zone is no camera
     with pytest.raises(GreenlocError, match="both a camera"):
         live_config(replace(dep, live={"camera_sensor": {"x": "camera:living"},

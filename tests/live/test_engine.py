@@ -21,6 +21,7 @@ from greenloc.live.topics import DeviceFilter
 from greenloc.localiser import save_state
 from greenloc.observations import symmetric_weak_table
 from tests.live import synth
+from tests.live.logcapture import live_log
 from tests.live.test_broker import assert_same_as_batch
 
 
@@ -41,12 +42,12 @@ class _Loop:
         self.echo = True
         """Answer the switches' commands on their state topics (play Frigate, the plugs)."""
         self.published: list[tuple[str, str]] = []
-        self.logged: list[str] = []
+        self.logged = live_log()
         self.engine = self.make(state, devices)
 
     def make(self, state: Path, devices: tuple[str, ...]) -> Engine:
         inbox = Inbox(self.cfg, self.dep, "payload", DeviceFilter(devices))
-        return self.setup.engine(state, inbox, self._publish, self.logged.append)
+        return self.setup.engine(state, inbox, self._publish)
 
     def _publish(self, topic: str, payload: str, *, retain: bool = False,
                  qos: int = 0) -> None:
@@ -71,7 +72,7 @@ class _Loop:
         opts = rp.ReplayOptions(recording=Path("."), deployment=Path("."), broker="mqtt://x",
                                 device=synth.DEVICE, speed=float("inf"), sync_timeout_s=0.0)
         return rp._Player(self, parse_broker("mqtt://x"), self.cfg, synth.DEVICE,
-                          self.cameras, self.shared, opts, lambda _line: None).run(
+                          self.cameras, self.shared, opts).run(
             events, self.play_windows, self.window_s)
 
 
@@ -342,9 +343,7 @@ class _Lossy(_Loop):
 
 def test_messages_lost_on_the_way_are_counted_and_counters_survive_a_restart(
         home: dict[str, Path], tmp_path: Path) -> None:
-    lines: list[str] = []
     loop = _Lossy(home, tmp_path / "state", (synth.DEVICE,))
-    loop.engine.outputs.log = lines.append
     loop.run(loop.events)
     loop.engine.publish_stats()
     loop.engine.close()
@@ -354,7 +353,7 @@ def test_messages_lost_on_the_way_are_counted_and_counters_survive_a_restart(
     summary = loop.engine.stats.summary()
     assert summary["lost"] == expected
     assert json.loads((tmp_path / "state" / "stats.json").read_text())["lost"] == expected
-    assert any("numbered message(s) never arrived" in line for line in lines)
+    assert any("numbered message(s) never arrived" in line for line in loop.logged)
     again = loop.make(tmp_path / "state", (synth.DEVICE,))
     restored = again.stats.summary(synth.DEVICE)
     assert restored["service"] == summary

@@ -53,7 +53,7 @@ def _board() -> tuple[Switchboard, list[str]]:
     dep = synth.deployment()
     lines: list[str] = []
     return Switchboard(live_config(dep), dep, lambda *a, **k: None, lines.append,
-                       Stats(lines.append)), lines
+                       Stats()), lines
 
 
 def test_a_state_the_service_did_not_command_is_logged() -> None:

@@ -29,6 +29,7 @@ from greenloc.live.publishers import (
 )
 from greenloc.live.stats import Stats
 from tests.live import synth
+from tests.live.logcapture import live_log
 
 
 class _Sent(list[tuple[str, str, bool, int]]):
@@ -144,7 +145,7 @@ def test_one_device_in_two_homes_is_two_home_assistant_devices() -> None:
 
 def test_bootstrap_progress_is_a_diagnostic_entity(tmp_path: Path) -> None:
     dep = synth.deployment()
-    sent, lines = _Sent(), []
+    sent = _Sent()
     discovery = Discovery(live_config(dep), dep, sent)
     discovery.bootstrap = True
     discovery.announce("d")
@@ -152,8 +153,8 @@ def test_bootstrap_progress_is_a_diagnostic_entity(tmp_path: Path) -> None:
     assert boot["entity_category"] == "diagnostic" and boot["unit_of_measurement"] == "%"
     assert boot["value_template"] == "{{ value_json.bootstrap.percent }}"
     sent.clear()
-    counters = Counters(live_config(dep), Stats(lines.append), StateDir(tmp_path / "s"),
-                        CheckpointWriter(), sent, lines.append)
+    counters = Counters(live_config(dep), Stats(), StateDir(tmp_path / "s"),
+                        CheckpointWriter(), sent)
     progress = {"done": False, "seconds": 60.0, "max_seconds": 600.0, "min_windows": 10,
                 "windows": {"kitchen": 10, "living": 2}}
     counters.bootstrap = lambda: progress
@@ -169,10 +170,10 @@ def test_bootstrap_progress_is_a_diagnostic_entity(tmp_path: Path) -> None:
 
 
 def test_dropped_counts_are_logged_only_when_they_change(tmp_path: Path) -> None:
-    sent, lines = _Sent(), []
-    stats = Stats(lines.append, clock=lambda: 0.0)
+    sent, lines = _Sent(), live_log()
+    stats = Stats(clock=lambda: 0.0)
     counters = Counters(live_config(synth.deployment()), stats, StateDir(tmp_path / "s"),
-                        CheckpointWriter(), sent, lines.append)
+                        CheckpointWriter(), sent)
     counters.report(["d"])
     assert not lines  # nothing dropped
     stats.drop("missing_rssi", "no rssi field", "espresense/devices/d/n", "d")
@@ -193,13 +194,12 @@ def test_records_and_counters(tmp_path: Path) -> None:
                           "reward": np.float64(-1.0)})
     assert record == {"device": "d", "error_t": None, "n": 3, "reward": -1.0}
     assert all(type(v) in (str, int, float, type(None)) for v in record.values())
-    sent, lines = _Sent(), []
-    stats = Stats(lines.append)
+    sent, lines = _Sent(), live_log()
+    stats = Stats()
     stats.accept("rss", "d")
     stats.drop("missing_rssi", "no rssi field", "espresense/devices/d/n", "d")
     state, writer = StateDir(tmp_path / "state"), CheckpointWriter()
-    Counters(live_config(synth.deployment()), stats, state, writer, sent,
-             lines.append).report(["d"])
+    Counters(live_config(synth.deployment()), stats, state, writer, sent).report(["d"])
     writer.close()
     topic, payload, retain, _ = sent.pop()
     assert topic == "greenloc/d/stats" and retain
@@ -286,10 +286,10 @@ def test_discovery_follows_home_assistants_documented_schema() -> None:
     assert [(p, r) for _, p, r, _ in sent] == [("", True)] * 6
 
 
-def _presence(cfg: LiveConfig, sent: _Sent, lines: list[str]) -> Presence:
+def _presence(cfg: LiveConfig, sent: _Sent) -> Presence:
     dep = synth.deployment()
     return Presence(cfg, Discovery(cfg, dep, sent), Estimates(cfg, dep, sent), sent,
-                    lines.append, len(dep.ap_names))
+                    len(dep.ap_names))
 
 
 def _configs(sent: _Sent) -> list[str]:
@@ -298,8 +298,8 @@ def _configs(sent: _Sent) -> list[str]:
 
 def test_a_silent_device_goes_away_then_is_removed() -> None:
     cfg = replace(live_config(synth.deployment()), away_seconds=30.0, forget_seconds=100.0)
-    sent, lines = _Sent(), []
-    presence = _presence(cfg, sent, lines)
+    sent, lines = _Sent(), live_log()
+    presence = _presence(cfg, sent)
     presence.hear("d", 0, 0.0)
     presence.hear("d", 1, 0.5)
     assert presence.update("d", 1.0) and presence.shown("d")
@@ -328,8 +328,8 @@ def test_a_silent_device_goes_away_then_is_removed() -> None:
 def test_a_stray_reading_creates_no_entity() -> None:
     cfg = live_config(synth.deployment())
     assert (cfg.announce_nodes, cfg.announce_readings, cfg.announce_seconds) == (2, 3, 5.0)
-    sent, lines = _Sent(), []
-    presence = _presence(cfg, sent, lines)
+    sent = _Sent()
+    presence = _presence(cfg, sent)
     presence.hear("stray", 0, 0.0)
     assert presence.update("stray", 1.0)  # home (its track asks), but not shown
     presence.hear("stray", 0, 2.0)  # the same access point again: two readings, one AP
@@ -347,8 +347,8 @@ def test_a_stray_reading_creates_no_entity() -> None:
 
 def test_three_readings_of_one_access_point_announce_a_device() -> None:
     cfg = live_config(synth.deployment())
-    sent, lines = _Sent(), []
-    presence = _presence(cfg, sent, lines)
+    sent = _Sent()
+    presence = _presence(cfg, sent)
     for t in (0.0, 1.0, 4.5):  # a wearable that only the study's node hears
         assert not presence.shown("d")
         presence.hear("d", 3, t)
@@ -361,15 +361,15 @@ def test_one_access_point_is_enough_where_the_home_has_one() -> None:
     cfg = live_config(dep)
     sent: _Sent = _Sent()
     presence = Presence(cfg, Discovery(cfg, dep, sent), Estimates(cfg, dep, sent), sent,
-                        lambda _: None, n_aps=1)
+                        n_aps=1)
     presence.hear("d", 0, 0.0)
     assert presence.update("d", 1.0) and presence.shown("d")
 
 
 def test_a_clean_stop_leaves_every_device_not_home() -> None:
     cfg = live_config(synth.deployment())
-    sent, lines = _Sent(), []
-    presence = _presence(cfg, sent, lines)
+    sent = _Sent()
+    presence = _presence(cfg, sent)
     for d in ("a", "b"):
         presence.hear(d, 0, 0.0)
         presence.hear(d, 1, 0.1)
@@ -385,7 +385,7 @@ def test_a_clean_stop_leaves_every_device_not_home() -> None:
 
 def test_the_devices_counted_one_by_one_are_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr("greenloc.live.stats.MAX_DROPPING_DEVICES", 3)
-    stats = Stats(lambda _line: None)
+    stats = Stats()
     for k in range(10):  # a sender inventing ids past max_devices
         stats.drop("device_limit", "too many", "espresense/devices/x/n", f"x{k}")
     stats.drop("device_limit", "too many", "espresense/devices/x/n", "x1")

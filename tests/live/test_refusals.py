@@ -173,7 +173,7 @@ def test_a_switch_state_nested_too_deep_is_ignored() -> None:
     dep = synth.deployment(actuators={"camera:living": zigbee})
     lines: list[str] = []
     board = Switchboard(live_config(dep), dep, lambda *a, **k: None, lines.append,
-                        Stats(lines.append))
+                        Stats())
     assert board.state("zigbee2mqtt/plug", NESTED, 1.0)
     assert board.stats.ignored["switch_other_state"] == 1
 

@@ -31,6 +31,7 @@ from tests.live.conftest import (
     stop,
     with_live,
 )
+from tests.live.logcapture import live_log
 from tests.live.test_broker import start_serve
 
 BAD_URLS = ["mqtt://[::1", "mqtt://[zz]:1883", "mqtt://host:99999", "mqtt://host:0",
@@ -214,8 +215,8 @@ def test_operations_warnings(home: dict[str, Path], make_broker: Any, observe: A
 def test_a_silence_is_warned_of_once(home: dict[str, Path], tmp_path: Path) -> None:
     setup = read_setup(home["deployment"], home["model"])
     inbox = Inbox(setup.config, setup.deployment, "wall", DeviceFilter((synth.DEVICE,)))
-    lines: list[str] = []
-    engine = setup.engine(tmp_path / "state", inbox, lambda *_a, **_k: None, lines.append)
+    lines = live_log()
+    engine = setup.engine(tmp_path / "state", inbox, lambda *_a, **_k: None)
     limit = setup.config.silence_warning_seconds
     t0 = engine._started_s
     rss = f"espresense/devices/{synth.DEVICE}/kitchen-node"

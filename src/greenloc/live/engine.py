@@ -13,8 +13,8 @@ MQTT glue (:mod:`greenloc.live.mqtt`) and the service loop
 
 from __future__ import annotations
 
+import logging
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +42,8 @@ from greenloc.live.stats import Stats
 from greenloc.live.tracking import Tracking
 from greenloc.localiser import AdaptiveLocaliser
 
+_log = logging.getLogger(__name__)
+
 
 class Engine:
     """The service's logic over a state folder.
@@ -65,8 +67,6 @@ class Engine:
         Reads the messages (the adapters, the clock, the devices).
     publish : Publish
         Sends to the broker.
-    log : callable
-        Takes one line of log text.
     bootstrap : BootstrapPlan, optional
         Without ``initial``: how the first model is learned (:mod:`greenloc.live.bootstrap`).
     """
@@ -74,8 +74,7 @@ class Engine:
     def __init__(self, deployment: Deployment, config: LiveConfig,
                  initial: AdaptiveLocaliser | None, settings: ControllerSettings,
                  weak_table: NDArray[Any] | None, state_dir: str | Path, inbox: Inbox,
-                 publish: Publish, log: Callable[[str], None],
-                 bootstrap: BootstrapPlan | None = None) -> None:
+                 publish: Publish, bootstrap: BootstrapPlan | None = None) -> None:
         if initial is None and bootstrap is None:
             raise GreenlocError("no model and no bootstrap: give a model folder (greenloc fit) "
                                 "or let the service bootstrap one")
@@ -86,21 +85,20 @@ class Engine:
                 f"points, the deployment {deployment.n_locations} and "
                 f"{len(deployment.ap_names)}: fit the model on this deployment's recordings")
         self.inbox = inbox
-        self.log = log
         self.state = StateDir(state_dir)
-        self.stats = Stats(log)
+        self.stats = Stats()
         self.journal = Journal(self.state.journal_dir)
         self.writer = CheckpointWriter()
         gaps = SequenceGaps(self.stats)
         self.outputs = Outputs(config, deployment, self.state, self.stats, self.journal,
-                               self.writer, gaps, publish, log)
+                               self.writer, gaps, publish)
         self.switches, self.presence = self.outputs.switches, self.outputs.presence
         self.status = self.outputs.status
         self.tracking = self._tracking(deployment, config, initial, settings, weak_table,
                                        bootstrap)
         self.outputs.tracking = self.tracking
         self.intake = Intake(inbox, self.tracking, self.journal, self.switches, self.presence,
-                             self.stats, gaps, log)
+                             self.stats, gaps)
         self._silence_s = config.silence_warning_seconds
         self._started_s = time.time()
         self._silent: set[str] = set()
@@ -208,9 +206,9 @@ class Engine:
             elif adapter.kind not in self._silent:
                 self._silent.add(adapter.kind)
                 topics = ", ".join(adapter.subscriptions())
-                self.log(f"warning: no {adapter.kind} message for {now_s - last:.0f} s on "
-                         f"{topics}: check that the sensors publish there and that the "
-                         "broker lets this user read it (docs/live.md, the ACL)")
+                _log.warning(f"no {adapter.kind} message for {now_s - last:.0f} s on "
+                             f"{topics}: check that the sensors publish there and that the "
+                             "broker lets this user read it (docs/live.md, the ACL)")
 
     def close(self) -> None:
         """Finish the disk work, close the journal (the open play stays in it) and let

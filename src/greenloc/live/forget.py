@@ -129,7 +129,7 @@ def forget(deployment_file: str | os.PathLike[str], state: str | os.PathLike[str
     client = make_client(f"greenloc-forget-{os.getpid()}-{time.monotonic_ns() % 10**9}",
                          credentials, broker, ca_file, clean_session=True)
     link = Link(client, broker, subscriptions(config), on_message=lambda *_: None,
-                on_connect=lambda: None, log=lambda _line: None)
+                on_connect=lambda: None, quiet=True)
     try:
         retained = collect(link, settle_s)
         by_device: dict[str, list[str]] = {}

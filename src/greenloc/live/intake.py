@@ -12,8 +12,8 @@ raised. On start :meth:`Intake.replay` folds the journal's messages in again.
 from __future__ import annotations
 
 import json
+import logging
 import math
-from collections.abc import Callable
 
 from greenloc.live.actuators import Switchboard
 from greenloc.live.adapters import Inbox
@@ -34,6 +34,8 @@ from greenloc.live.tracking import Tracking
 MAX_NUMBERED_TOPICS = 100_000
 """Most topics whose ``seq`` numbers are followed (a sender inventing topics, with
 ``--device '*'``, cannot grow the memory without bound)."""
+
+_log = logging.getLogger(__name__)
 
 class SequenceGaps:
     """The numbered messages (``seq``, per topic, as greenloc replay sends them) that
@@ -101,20 +103,17 @@ class Intake:
         Counts the messages accepted, ignored and dropped.
     gaps : SequenceGaps
         Counts the numbered messages lost on the way.
-    log : callable
-        Takes one line of log text.
     """
 
     def __init__(self, inbox: Inbox, tracking: Tracking, journal: Journal,
                  switches: Switchboard, presence: Presence, stats: Stats,
-                 gaps: SequenceGaps, log: Callable[[str], None]) -> None:
+                 gaps: SequenceGaps) -> None:
         self.inbox = inbox
         self.tracking = tracking
         self.journal = journal
         self.switches = switches
         self.presence = presence
         self.stats = stats
-        self.log = log
         self.gaps = gaps
         self._dedup = Dedup()
 
@@ -162,8 +161,8 @@ class Intake:
             if line[0] == HEADER:
                 if first:
                     for device, lost, play in self.tracking.restore(line[1]):
-                        self.log(f"device {device}: the journal holds no message of plays "
-                                 f"{lost}-{play - 1} (lost); it goes on from play {play}")
+                        _log.info(f"device {device}: the journal holds no message of plays "
+                                  f"{lost}-{play - 1} (lost); it goes on from play {play}")
                 first = False
                 continue
             first = False

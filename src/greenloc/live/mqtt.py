@@ -9,6 +9,7 @@ away, and refuses to start when the broker rejects the credentials.
 from __future__ import annotations
 
 import ipaddress
+import logging
 import os
 import re
 import socket
@@ -43,6 +44,12 @@ SHORT_CONNECTIONS_HINT = 3
 """A connection the broker closes within :data:`SHORT_CONNECTION_S` of accepting it, this
 many times in a row, is said once with its likely cause (the backoff then keeps growing
 instead of starting again at each connection)."""
+
+_log = logging.getLogger(__name__)
+_QUIET = logging.getLogger(f"{__name__}.quiet")
+"""A logger whose records go nowhere (a probe's connection says nothing)."""
+_QUIET.addHandler(logging.NullHandler())
+_QUIET.propagate = False
 
 
 @dataclass(frozen=True)
@@ -201,7 +208,7 @@ def probe(broker: Broker, credentials: Credentials, ca_file: str | os.PathLike[s
     client = make_client(f"greenloc-probe-{os.getpid()}-{time.monotonic_ns() % 10**9}",
                          credentials, broker, ca_file, clean_session=True)
     link = Link(client, broker, (), on_message=lambda *_: None, on_connect=lambda: None,
-                log=lambda _line: None)
+                quiet=True)
     try:
         link.start(timeout_s)
     finally:
@@ -227,20 +234,20 @@ class Link:
         ``(topic, payload, dup)`` for every message.
     on_connect : callable
         Called after every connection (to publish the state).
-    log : callable
-        Takes one line of log text.
     will : (topic, payload), optional
         The last will (retained, QoS 1).
+    quiet : bool, default False
+        Log nothing (a connection that only checks the broker).
     """
 
     def __init__(self, client: paho.Client, broker: Broker, subscriptions: Sequence[str],
                  on_message: Callable[[str, bytes, bool], None],
-                 on_connect: Callable[[], None], log: Callable[[str], None],
-                 will: tuple[str, str] | None = None) -> None:
+                 on_connect: Callable[[], None], will: tuple[str, str] | None = None,
+                 quiet: bool = False) -> None:
         self.client = client
         self.broker = broker
         self.subscriptions = list(subscriptions)
-        self.log = log
+        self._log = _QUIET if quiet else _log
         self.connected = False
         self.connections = 0
         self._on_connect = on_connect
@@ -271,7 +278,7 @@ class Link:
             self._refused = str(reason)
             self._pending = False
             if self.connections:  # at start, start() says it in one line
-                self.log(f"the broker {self.broker} refused the connection: {reason}")
+                self._log.info(f"the broker {self.broker} refused the connection: {reason}")
             return
         self.connected = True
         self._pending = False
@@ -282,12 +289,12 @@ class Link:
         self._connected_at = time.monotonic()
         self._backoff_before, self._backoff = self._backoff, BACKOFF_FIRST_S
         if self._failures:
-            self.log(f"connected to {self.broker} (again, after {self._failures} failed "
-                     f"tr{'y' if self._failures == 1 else 'ies'}, "
-                     f"{time.monotonic() - self._lost_at:.1f} s away)")
+            self._log.info(f"connected to {self.broker} (again, after {self._failures} "
+                           f"failed tr{'y' if self._failures == 1 else 'ies'}, "
+                           f"{time.monotonic() - self._lost_at:.1f} s away)")
         else:
-            self.log(f"connected to {self.broker}"
-                     + (" (again)" if self.connections > 1 else ""))
+            self._log.info(f"connected to {self.broker}"
+                           + (" (again)" if self.connections > 1 else ""))
         self._failures = 0
         if self.subscriptions:
             _, mid = client.subscribe([(t, 1) for t in self.subscriptions])
@@ -298,7 +305,7 @@ class Link:
     def _disconnected(self, _client: paho.Client, _userdata: Any, _flags: Any, reason: Any,
                       _properties: Any) -> None:
         if self.connected:
-            self.log(f"lost the broker {self.broker} ({reason}); reconnecting")
+            self._log.info(f"lost the broker {self.broker} ({reason}); reconnecting")
             self._lost_at = time.monotonic()
             self._short_connection(self._lost_at - self._connected_at)
         self.connected = False
@@ -311,19 +318,19 @@ class Link:
         self._short += 1
         self._backoff = min(self._backoff_before * 2, BACKOFF_MAX_S)
         if self._short == SHORT_CONNECTIONS_HINT:
-            self.log(f"the broker closed the connection within {SHORT_CONNECTION_S:g} s of "
-                     f"accepting it {self._short} times in a row: a broker that drops a "
-                     "client for a publication its ACL denies does so (mosquitto with "
-                     "max_queued_messages 0); check the ACL of the service's user "
-                     "(docs/live.md)")
+            self._log.info(f"the broker closed the connection within "
+                           f"{SHORT_CONNECTION_S:g} s of accepting it {self._short} times in "
+                           "a row: a broker that drops a client for a publication its ACL "
+                           "denies does so (mosquitto with max_queued_messages 0); check the "
+                           "ACL of the service's user (docs/live.md)")
 
     def _subscribed(self, _client: paho.Client, _userdata: Any, mid: int, reasons: Any,
                     _properties: Any) -> None:
         topics = self._subscribing.pop(mid, [])
         for topic, reason in zip(topics, reasons, strict=False):
             if reason.is_failure:
-                self.log(f"the broker refused the subscription to {topic} ({reason}); check "
-                         "the ACL")
+                self._log.info(f"the broker refused the subscription to {topic} ({reason}); "
+                               "check the ACL")
 
     # -------------------------------------------------------------- driving
     def start(self, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
@@ -381,9 +388,10 @@ class Link:
         except (OSError, ssl.SSLError) as exc:
             self._failures += 1
             if now >= self._next_report:
-                self.log(f"cannot reach the broker {self.broker} ({exc}); trying every "
-                         f"{BACKOFF_MAX_S:g} s" + (f" ({self._failures} tries so far)"
-                                                   if self._failures > 1 else ""))
+                self._log.info(f"cannot reach the broker {self.broker} ({exc}); trying "
+                               f"every {BACKOFF_MAX_S:g} s"
+                               + (f" ({self._failures} tries so far)"
+                                  if self._failures > 1 else ""))
                 self._next_report = now + UNREACHABLE_LOG_S
         self._retry_at = now + self._backoff
         self._backoff = min(self._backoff * 2, BACKOFF_MAX_S)

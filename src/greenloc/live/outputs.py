@@ -9,6 +9,7 @@ service bootstraps, to the bootstrap. While the journal is replayed on start
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from typing import Any
@@ -26,6 +27,8 @@ from greenloc.live.publishers import Counters, Discovery, Estimates, Presence, P
 from greenloc.live.stats import Stats
 from greenloc.live.tracking import Tracking
 from greenloc.localiser import ModelFolder, save_model_folder
+
+_log = logging.getLogger(__name__)
 
 
 class Outputs:
@@ -49,8 +52,6 @@ class Outputs:
         The numbered messages lost, booked with each play.
     publish : Publish
         Sends to the broker.
-    log : callable
-        Takes one line of log text.
 
     Attributes
     ----------
@@ -64,21 +65,21 @@ class Outputs:
 
     def __init__(self, config: LiveConfig, deployment: Deployment, state: StateDir,
                  stats: Stats, journal: Journal, writer: CheckpointWriter, gaps: SequenceGaps,
-                 publish: Publish, log: Callable[[str], None]) -> None:
+                 publish: Publish) -> None:
         self.state = state
         self.stats = stats
         self.journal = journal
         self.writer = writer
         self.gaps = gaps
-        self.log = log
         self.logs = DeviceLogs(state)
         self.estimates = Estimates(config, deployment, publish)
         self.discovery = Discovery(config, deployment, publish)
-        self.presence = Presence(config, self.discovery, self.estimates, publish, log,
+        self.presence = Presence(config, self.discovery, self.estimates, publish,
                                  len(deployment.ap_names))
-        self.switches = Switchboard(config, deployment, publish, log, stats)
+        self.switches = Switchboard(config, deployment, publish,
+                                    logging.getLogger(Switchboard.__module__).info, stats)
         self.status = Status(config, publish)
-        self.counters = Counters(config, stats, state, writer, publish, log)
+        self.counters = Counters(config, stats, state, writer, publish)
         self.bootstrap: Bootstrap | None = None
         self.flush: Callable[[], None] = lambda: None
         """Sends what was published at once (the service sets the MQTT client's)."""
@@ -94,7 +95,7 @@ class Outputs:
         """Switch the cameras for a new device (it is announced to Home Assistant with its
         first estimate once it has shown enough evidence, ``[live] announce_nodes``)."""
         if not self.replaying:
-            self.log(f"new device {device!r} from play {play}")
+            _log.info(f"new device {device!r} from play {play}")
             self.switch_cameras()
 
     def device_returned(self, device: str) -> None:
@@ -156,9 +157,9 @@ class Outputs:
                     self.estimates.play(record)
             lost = records[0]["lost"] if records else 0
             if lost:
-                self.log(f"play {play}: {lost} numbered message(s) never "
-                         f"arrived (sequence gaps; {self.stats.lost} in all): the broker "
-                         "dropped them (its queue for this client?) or a sender lost them")
+                _log.info(f"play {play}: {lost} numbered message(s) never "
+                          f"arrived (sequence gaps; {self.stats.lost} in all): the broker "
+                          "dropped them (its queue for this client?) or a sender lost them")
             self.writer.call(lambda: self.journal.drop_before(play + 1))
 
     def _bootstrap_play(self, play: int, records: list[dict[str, Any]]) -> None:
@@ -180,7 +181,7 @@ class Outputs:
         assert boot is not None
         if isinstance(result, GreenlocError):
             if not self.replaying:
-                self.log(f"bootstrap: cannot fit yet ({result}); the oracles stay on")
+                _log.info(f"bootstrap: cannot fit yet ({result}); the oracles stay on")
             return
         def save() -> None:
             save_model_folder(boot.model_dir, result)
@@ -190,11 +191,11 @@ class Outputs:
         self.writer.call(lambda: boot.save(snapshot))
         if not self.replaying:
             progress = boot.progress()
-            self.log(f"bootstrap done after play {boot.fit_play}: {progress['plays']} plays, "
-                     f"oracles on {progress['oracle_seconds']:.0f} s, "
-                     f"{progress['energy_j']:.0f} J; windows per location "
-                     f"{progress['windows']}; the first model is in "
-                     f"{boot.model_dir}, the controller takes over")
+            _log.info(f"bootstrap done after play {boot.fit_play}: {progress['plays']} "
+                      f"plays, oracles on {progress['oracle_seconds']:.0f} s, "
+                      f"{progress['energy_j']:.0f} J; windows per location "
+                      f"{progress['windows']}; the first model is in "
+                      f"{boot.model_dir}, the controller takes over")
 
     def book(self, play: int, start_s: float, end_s: float) -> Booking:
         """The oracles' time on in the play from the switches' confirmed states, the

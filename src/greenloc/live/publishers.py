@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import re
 from collections import deque
@@ -24,6 +25,8 @@ from greenloc.live.config import LiveConfig
 from greenloc.live.device import WindowEstimate
 from greenloc.live.stats import Stats
 from greenloc.live.topics import Template
+
+_log = logging.getLogger(__name__)
 
 
 class Publish(Protocol):
@@ -272,14 +275,12 @@ class Presence:
         Clears a gone device's retained messages.
     publish : Publish
         Sends to the broker.
-    log : callable
-        Takes one line of log text.
     n_aps : int
         The deployment's access points (``announce_nodes`` is capped at this many).
     """
 
     def __init__(self, config: LiveConfig, discovery: Discovery, estimates: Estimates,
-                 publish: Publish, log: Callable[[str], None], n_aps: int) -> None:
+                 publish: Publish, n_aps: int) -> None:
         self.config = config
         self.away_s = config.away_seconds
         self.forget_s = config.forget_seconds
@@ -289,7 +290,6 @@ class Presence:
         self.discovery = discovery
         self.estimates = estimates
         self.publish = publish
-        self.log = log
         self.heard: dict[str, float] = {}
         """Device -> the time of its last reading (the messages' clock)."""
         self.state: dict[str, str] = {}
@@ -333,8 +333,8 @@ class Presence:
             self._recent.pop(device, None)
             if old is not None or device in self.known:
                 self.forget(device)
-                self.log(f"device {device!r} silent for {self.forget_s:g} s: removed from "
-                         "Home Assistant")
+                _log.info(f"device {device!r} silent for {self.forget_s:g} s: removed from "
+                          "Home Assistant")
             return False
         if old in (None, GONE):
             if device not in self.evident:
@@ -343,8 +343,8 @@ class Presence:
         self.state[device] = new
         self.send(device)
         if old is not None:
-            self.log(f"device {device!r} {'back' if new == HOME else 'away'}" +
-                     ("" if new == HOME else f" (silent for {self.away_s:g} s)"))
+            _log.info(f"device {device!r} {'back' if new == HOME else 'away'}" +
+                      ("" if new == HOME else f" (silent for {self.away_s:g} s)"))
         return new == HOME
 
     def shown(self, device: str) -> bool:
@@ -399,14 +399,12 @@ class Counters:
     """The counters: ``<base>/<device>/stats`` (retained), ``stats.json`` and the log."""
 
     def __init__(self, config: LiveConfig, stats: Stats, state: StateDir,
-                 writer: CheckpointWriter, publish: Publish,
-                 log: Callable[[str], None]) -> None:
+                 writer: CheckpointWriter, publish: Publish) -> None:
         self.config = config
         self.stats = stats
         self.state = state
         self.writer = writer
         self.publish = publish
-        self.log = log
         self.bootstrap: Callable[[], dict[str, Any]] | None = None
         """The bootstrap's progress, shown in every device's counters (None: no
         bootstrap)."""
@@ -427,7 +425,7 @@ class Counters:
         self.writer.call(lambda: self.state.write_stats(snapshot))
         if summary["dropped"] != self._logged:
             self._logged = summary["dropped"]
-            self.log(f"messages accepted {summary['accepted']}, dropped {summary['dropped']}")
+            _log.info(f"messages accepted {summary['accepted']}, dropped {summary['dropped']}")
 
 
 def with_percent(progress: dict[str, Any]) -> dict[str, Any]:

@@ -19,11 +19,11 @@ over the recording, at any speed.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import ssl
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,6 +66,7 @@ from greenloc.live.mqtt import (
 )
 from greenloc.live.topics import Template
 
+_log = logging.getLogger(__name__)
 _TICK, _ORACLE, _RSS = 0, 1, 2
 SPEED_RANGE = (1e-3, 1e6)
 """``--speed``'s bounds, times real time."""
@@ -243,7 +244,7 @@ def play_end(payload: bytes) -> float | None:
     return finite_number(doc.get("end_s")) if isinstance(doc, dict) else None
 
 
-def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print) -> dict[str, Any]:
+def replay_recording(options: ReplayOptions) -> dict[str, Any]:
     """Publish the recording; the counts of what was sent."""
     lo, hi = SPEED_RANGE
     if not lo <= options.speed <= hi:
@@ -303,7 +304,7 @@ def replay_recording(options: ReplayOptions, log: Callable[[str], None] = print)
     client.on_message = on_message
     client.on_connect = on_connect
     client.reconnect_delay_set(1, 5)
-    player = _Player(client, broker, config, device, cameras, shared, options, log)
+    player = _Player(client, broker, config, device, cameras, shared, options)
     try:
         player.connect()
         return player.run(events, play_windows, window_s)
@@ -316,8 +317,8 @@ class _Player:
     """Paces and publishes the events, keeps the cameras' state, waits for the plays."""
 
     def __init__(self, client: Any, broker: Broker, config: LiveConfig, device: str,
-                 cameras: dict[str, list[_Interval]], shared: _Shared, options: ReplayOptions,
-                 log: Callable[[str], None]) -> None:
+                 cameras: dict[str, list[_Interval]], shared: _Shared,
+                 options: ReplayOptions) -> None:
         self.client = client
         self.broker = broker
         self.config = config
@@ -325,7 +326,6 @@ class _Player:
         self.cameras = cameras
         self.shared = shared
         self.options = options
-        self.log = log
         self.applied = {c: True for c in cameras}
         self.sent: dict[str, int] = {"rss": 0, "camera": 0, "pir": 0, "door": 0, "tick": 0}
         self.switches = 0
@@ -360,7 +360,7 @@ class _Player:
                 shared.lock.wait(min(left, 0.1))
         warning = password_file_warning(self.options.password_file)
         if warning is not None:
-            self.log(f"replay: warning: {warning}")
+            _log.warning(warning)
         if not self.options.sync:
             return
         status = self.config.topic("status")
@@ -426,8 +426,8 @@ class _Player:
             while not any(e >= end_s - 1e-6 for e in self.shared.play_ends):
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    self.log(f"replay: no record of play {n_play} (ending at {end_s}) after "
-                             f"{self.options.sync_timeout_s:g} s; going on")
+                    _log.info(f"no record of play {n_play} (ending at {end_s}) after "
+                              f"{self.options.sync_timeout_s:g} s; going on")
                     break
                 self.shared.lock.wait(min(left, 0.2))
         return time.monotonic() - began
@@ -477,7 +477,7 @@ class _Player:
                               binary_sensor.state(e.kind == "on", where, e.t), "pir")
         if self._last is not None:
             self._last.wait_for_publish(timeout=self.options.sync_timeout_s)
-        self.log(f"replay: {self.sent['rss']} RSS readings, {self.sent['camera']} camera "
-                 f"events, {self.sent['pir']} PIR states, {plays} plays, "
-                 f"{self.switches} camera switches")
+        _log.info(f"{self.sent['rss']} RSS readings, {self.sent['camera']} camera "
+                  f"events, {self.sent['pir']} PIR states, {plays} plays, "
+                  f"{self.switches} camera switches")
         return {**self.sent, "plays": plays, "camera_switches": self.switches}

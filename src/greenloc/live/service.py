@@ -21,9 +21,9 @@ that is done, the state folder's ``model`` is the model folder of a restart.
 from __future__ import annotations
 
 import gc
+import logging
 import os
 import signal
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -90,15 +90,11 @@ class ServeOptions:
     cache into the state folder with it."""
 
 
+_log = logging.getLogger(__name__)
+
 PLAY_WORK_SLICE_S = 0.01
 """Longest stretch of a play end's work (the devices' plays) between two turns of the
 network loop: the work of 100 devices is spread over the following window."""
-
-
-def log_line(text: str) -> None:
-    """One line of the service's log (stderr, with the time)."""
-    sys.stderr.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} greenloc serve: {text}\n")
-    sys.stderr.flush()
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,12 +126,12 @@ class Setup:
     bootstrap: BootstrapRule = DEFAULT_RULE
 
     def engine(self, state: str | Path, inbox: Inbox, publish: Publish,
-               log: Callable[[str], None]) -> Engine:
+) -> Engine:
         """An engine over the state folder ``state``."""
         plan = None if self.initial is not None else BootstrapPlan(
             self.bootstrap, self.settings, self.weak_table)
         return Engine(self.deployment, self.config, self.initial, self.settings.controller,
-                      self.weak_table, state, inbox, publish, log, bootstrap=plan)
+                      self.weak_table, state, inbox, publish, bootstrap=plan)
 
 
 def read_setup(deployment_file: str | Path, model_dir: str | Path | None,
@@ -185,7 +181,7 @@ def model_of(options: ServeOptions) -> Path | None:
     return None
 
 
-def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[str, Any]:
+def serve(options: ServeOptions) -> dict[str, Any]:
     """Run the service until SIGTERM or SIGINT; the counters at the end. Every refusal
     comes before anything is written and before the broker is connected to."""
     StateDir.check_place(options.state, options.model, options.deployment)
@@ -211,15 +207,15 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
     if setup.initial is not None:  # compiled now, not at the first play end
         seconds = warm_up(setup.initial, setup.deployment.timing.play_windows,
                           setup.weak_table)
-        log(f"the play end's code is ready ({seconds:.1f} s to compile or load it)")
-    engine = setup.engine(options.state, inbox, publish, log)
+        _log.info(f"the play end's code is ready ({seconds:.1f} s to compile or load it)")
+    engine = setup.engine(options.state, inbox, publish)
     engine.tracking.defer_plays = True
     client = make_client(engine.client_id, credentials, broker, options.ca_file,
                          clean_session=False)
     link = Link(client, broker, [*inbox.subscriptions(), *engine.switches.subscriptions()],
                 on_message=lambda topic, payload, dup: engine.handle(topic, payload, dup,
                                                                      time.time()),
-                on_connect=engine.on_connect, log=log, will=engine.status.offline)
+                on_connect=engine.on_connect, will=engine.status.offline)
     holder["link"] = link
     engine.outputs.flush = link.flush
     stopping: list[int] = []
@@ -229,18 +225,19 @@ def serve(options: ServeOptions, log: Callable[[str], None] = log_line) -> dict[
 
     previous = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        log(f"pid {os.getpid()}, state {options.state}, devices {', '.join(patterns)}, "
-            f"clock {options.clock}, {len(engine.tracks)} device(s) resumed")
+        _log.info(f"pid {os.getpid()}, state {options.state}, devices {', '.join(patterns)}, "
+                  f"clock {options.clock}, {len(engine.tracks)} device(s) resumed")
         if prepared:
-            log(prepared)
+            _log.info(prepared)
         if engine.bootstrap is not None:
             rule = engine.bootstrap.rule
-            log(f"no model: bootstrapping, the oracles on until every location they cover "
-                f"has {rule.min_windows} windows of evidence or {rule.max_seconds:g} s "
-                f"have passed ({engine.bootstrap.evidence.plays} plays so far)")
+            _log.info(f"no model: bootstrapping, the oracles on until every location they "
+                      f"cover has {rule.min_windows} windows of evidence or "
+                      f"{rule.max_seconds:g} s have passed ({engine.bootstrap.evidence.plays} "
+                      "plays so far)")
         warning = password_file_warning(options.password_file)
         if warning is not None:
-            log(f"warning: {warning}")
+            _log.warning(warning)
         link.start()
         gc.collect()
         gc.freeze()  # the libraries' objects out of the collector's way: no long pauses

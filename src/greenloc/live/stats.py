@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -20,12 +21,13 @@ MAX_DROPPING_DEVICES = 10_000
 count in the service's totals only (a sender inventing ids past ``max_devices`` cannot
 grow the counters, or ``stats.json``, without bound)."""
 
+_log = logging.getLogger(__name__)
+
 
 class Stats:
     """Messages accepted per kind, dropped per reason, per device and in all."""
 
-    def __init__(self, log: Callable[[str], None], clock: Callable[[], float] = time.monotonic
-                 ) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self.accepted: Counter[str] = Counter()
         self.dropped: Counter[str] = Counter()
         self.device_accepted: dict[str, Counter[str]] = {}
@@ -38,7 +40,6 @@ class Stats:
         self.switches: Counter[str] = Counter()
         """Switch commands ``confirmed`` by their state topic, sent again (``retried``) and
         given up (``unconfirmed``: booked from the last confirmed state)."""
-        self._log = log
         self._clock = clock
         self._last_log: dict[str, float] = {}
         self._unlogged: Counter[str] = Counter()
@@ -63,7 +64,7 @@ class Stats:
             return
         more = self._unlogged.pop(reason, 0)
         since = f" ({more} more since the last line)" if more else ""
-        self._log(f"dropped a message on {topic}: {REASONS[reason]}: {detail}{since}")
+        _log.info(f"dropped a message on {topic}: {REASONS[reason]}: {detail}{since}")
         self._last_log[reason] = now
 
     def teach(self, device: str, windows: int) -> None:
