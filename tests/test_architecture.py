@@ -121,6 +121,13 @@ def test_every_package_has_a_layer() -> None:
     assert units - {"__init__", "__main__", "cli"} <= set(ALLOWED)
 
 
+def test_every_folder_of_modules_is_a_package() -> None:
+    """A folder of modules without __init__.py would be a namespace package, which the
+    package finder leaves out of an install (with its data files)."""
+    for folder in sorted(p for p in ROOT.rglob("*") if p.is_dir() and any(p.glob("*.py"))):
+        assert (folder / "__init__.py").is_file(), folder.relative_to(ROOT)
+
+
 def test_no_import_cycle() -> None:
     assert _cycles(_import_graph()) == []
 

@@ -1,10 +1,10 @@
 """The observation structures that every data source produces.
 
-A simulator (:mod:`greenloc.sim`) and a recorded dataset (:mod:`greenloc.datasets`)
-both hand out :class:`Play` objects through a :class:`PlaySource`, so that the
-localiser, the controller and the experiments never know where the data came
-from. Sources yield plays and geometry only: the models a deployment starts from
-are passed where they are used. The weak-sensor observation model lives here
+A simulator (:mod:`greenloc.sim`) and recorded data (:mod:`greenloc.home`, the SPHERE
+data of :mod:`greenloc.datasets`) both hand out :class:`Play` objects through a
+:class:`PlaySource`, so that the localiser, the controller and the experiments never
+know where the data came from. Sources yield plays and geometry only: the models a
+deployment starts from are passed where they are used. The weak-sensor observation model lives here
 too: a table of log-likelihoods of each location given the location a weak
 sensor (a motion sensor, a door contact, ...) reports.
 """

@@ -1,4 +1,4 @@
-"""The per-play record: one typed schema for every study, the store and the plots.
+"""The per-play record: one typed schema for every study, the store and the reports.
 
 A play record is one row per play of the sensing controller: what the controller
 did (``mode``, ``action``, the reward), what the localiser measured (``error_t``,

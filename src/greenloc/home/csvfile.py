@@ -1,6 +1,6 @@
 """Plain CSV files with a header, read with the line number of every row.
 
-Every recorded-data reader of :mod:`greenloc.datasets` reads its CSV files
+Every recorded-data reader (:mod:`greenloc.home`, :mod:`greenloc.datasets`) reads its CSV files
 through :func:`read_table`, so that every message about a bad value names the
 file and the line a text editor shows (header = line 1, blank lines counted).
 """

@@ -1,11 +1,11 @@
-"""The record columns the plots read, checked against :mod:`greenloc.records`.
+"""The record columns the reports read, checked against :mod:`greenloc.records`.
 
 Every study writes its per-play records with one schema
 (:data:`greenloc.records.SIMULATION`, :data:`greenloc.records.VALIDATION`); this
 module names the columns each table, figure and report needs, checks them at the
 boundary of the package (:func:`check_records`), tells whether the optional ones
 (energy, the in-sample Underlying error) can be used (:func:`unusable`), and gives
-the units for labels (:func:`with_unit`). The quantities the plots derive per run
+the units for labels (:func:`with_unit`). The quantities the reports derive per run
 (energy per run, average power, share saved) are described here in the same
 :class:`greenloc.records.Column` form.
 """
@@ -73,7 +73,7 @@ RUN_ENERGY: tuple[Column, ...] = (
     _derived("rss_only_saved_pct", "%", "Energy the oracles never on would save against "
                                         "always on: 100 (1 - E_rss_only / E_always_on)."),
 )
-"""What the plots derive per run from the energy columns, in this order."""
+"""What the reports derive per run from the energy columns, in this order."""
 
 RUN_ENERGY_NAMES = tuple(c.name for c in RUN_ENERGY)
 """Names of :data:`RUN_ENERGY`."""
