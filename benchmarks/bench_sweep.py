@@ -1,71 +1,154 @@
-"""Benchmark: the full default simulation sweep on this machine.
+"""Benchmark: the full default simulation sweep, against a previous build in the same run.
 
-Runs ``greenloc simulate`` on its defaults (4 AP counts x 3 layout sizes x 10
-coverages x 3 policies, 20 layouts, 100 plays of 100 steps) into a temporary
-folder with the default local process pool, and prints the wall time, plays per
-second, time per (APs, cells) configuration and peak memory.
+Runs the sweep of ``greenloc simulate`` on its defaults (4 AP counts x 3 layout sizes
+x 10 coverages x 3 policies, 20 layouts, 100 plays of 100 steps: 720 000 plays) into a
+temporary folder with the default local process pool, each run in a fresh Python
+process, and prints its wall time, plays per second, peak memory and a hash of the
+records. With ``--against REF`` (a git commit, tag or branch of this repository) the
+sweep of that build (its ``src/``, taken with ``git archive``) runs too, alternated
+with this tree's ``--rounds`` times, and the script prints both, their ratio and
+whether the records are identical (the same hash). ``--cold`` gives every run an
+empty numba cache (``NUMBA_CACHE_DIR``), as a fresh clone has.
 
-Targets: under 3 minutes and under 2 GB.
+Targets: the sweep under 60 s on 2 cores, cold cache included; memory under 1 GB.
 
-    python benchmarks/bench_sweep.py [--layouts 20] [--workers N]
+    python benchmarks/bench_sweep.py [--layouts 20] [--workers N] [--against REF]
+        [--rounds 1] [--cold]
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
+import os
 import resource
+import subprocess
 import sys
+import tarfile
 import tempfile
 import time
 from pathlib import Path
 
-from greenloc.experiments.config import SimulationConfig
-from greenloc.experiments.runner import default_workers
-from greenloc.experiments.simulation import run_simulation
-
-TARGET_S = 180.0
-TARGET_MB = 2048.0
+TARGET_S = 60.0
+TARGET_MB = 1024.0
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _max_rss_mb(who: int) -> float:
     return resource.getrusage(who).ru_maxrss / 1024.0  # Linux reports KiB
 
 
+def _child(layouts: int, plays: int, workers: int | None, out: Path) -> None:
+    """One sweep in this process (the build on ``sys.path``); one JSON line out."""
+    import pandas as pd
+
+    from greenloc.experiments.config import SimulationConfig
+    from greenloc.experiments.runner import default_workers
+    from greenloc.experiments.simulation import run_simulation
+
+    n_workers = workers or default_workers()
+    start = time.perf_counter()
+    records = run_simulation(SimulationConfig(layouts=layouts, plays=plays), out,
+                             workers=n_workers, progress=False)
+    wall_s = time.perf_counter() - start
+    digest = hashlib.sha256(
+        pd.util.hash_pandas_object(records, index=True).to_numpy().tobytes()).hexdigest()
+    print(json.dumps({"wall_s": wall_s, "plays": len(records), "workers": n_workers,
+                      "hash": digest[:16],
+                      "main_mb": _max_rss_mb(resource.RUSAGE_SELF),
+                      "worker_mb": _max_rss_mb(resource.RUSAGE_CHILDREN)}))
+
+
+def _previous_build(ref: str, into: Path) -> Path:
+    """``src/`` of commit ``ref`` of this repository, unpacked under ``into``."""
+    into.mkdir(parents=True)
+    archive = into / "src.tar"
+    with archive.open("wb") as handle:
+        subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", ref, "src"],
+                       stdout=handle, check=True)
+    with tarfile.open(archive) as tar:
+        tar.extractall(into, filter="data")
+    return into / "src"
+
+
+def _run(src: Path, layouts: int, workers: int | None, tmp: Path, cold: bool,
+         plays: int = 100) -> dict[str, float]:
+    """One sweep of the build at ``src`` in a fresh interpreter."""
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    if cold:
+        env["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(dir=tmp, prefix="numba-")
+    out = Path(tempfile.mkdtemp(dir=tmp, prefix="sweep-"))
+    command = [sys.executable, __file__, "--child", "--layouts", str(layouts), "--plays",
+               str(plays), "--out", str(out / "sim")]
+    command += ["--workers", str(workers)] if workers else []
+    start = time.perf_counter()
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    elapsed_s = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"the sweep of {src} failed:\n{done.stderr[-2000:]}")
+    result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
+    result["process_s"] = elapsed_s  # with the interpreter's start and imports
+    return result
+
+
+def _line(name: str, r: dict[str, float]) -> str:
+    memory_mb = r["main_mb"] + r["workers"] * r["worker_mb"]
+    return (f"{name:<9} {r['wall_s']:7.1f} s ({r['process_s']:.1f} s with start-up), "
+            f"{r['plays'] / r['wall_s']:6.0f} plays/s, memory {memory_mb:5.0f} MB "
+            f"(main {r['main_mb']:.0f} + {r['workers']:.0f} x {r['worker_mb']:.0f}), "
+            f"records {r['hash']}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--layouts", type=int, default=SimulationConfig.layouts)
+    parser.add_argument("--layouts", type=int, default=20)
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--against", default=None,
+                        help="A git commit/branch/tag whose build runs the same sweep.")
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--cold", action="store_true",
+                        help="An empty numba cache for every run (a fresh clone's).")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--plays", type=int, default=100, help=argparse.SUPPRESS)
+    parser.add_argument("--out", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    config = SimulationConfig(layouts=args.layouts)
-    workers = args.workers or default_workers()
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        records = run_simulation(config, Path(tmp) / "sim", workers=workers, progress=False)
-        wall_s = time.perf_counter() - start
-    n_configs = len(config.aps) * len(config.cells)
-    parent_mb = _max_rss_mb(resource.RUSAGE_SELF)
-    child_mb = _max_rss_mb(resource.RUSAGE_CHILDREN)
-    total_mb = parent_mb + workers * child_mb
-    rows = [
-        ("grid", f"{len(config.aps)} APs x {len(config.cells)} sizes x "
-                 f"{len(config.coverage)} coverages x {len(config.policies)} policies, "
-                 f"{config.layouts} layouts, {config.plays} plays of {config.steps} steps"),
-        ("workers", str(workers)),
-        ("plays", f"{len(records)}"),
-        ("wall time", f"{wall_s:.1f} s (target < {TARGET_S:.0f} s: "
-                      f"{'PASS' if wall_s < TARGET_S else 'FAIL'})"),
-        ("plays per second", f"{len(records) / wall_s:.0f}"),
-        ("per (APs, cells) configuration", f"{wall_s / n_configs:.1f} s for "
-                                           f"{len(config.coverage) * len(config.policies)} runs "
-                                           f"x {config.layouts} layouts"),
-        ("peak RSS, main process", f"{parent_mb:.0f} MB"),
-        ("peak RSS, largest worker", f"{child_mb:.0f} MB"),
-        ("peak memory, main + workers", f"{total_mb:.0f} MB (target < {TARGET_MB:.0f} MB: "
-                                        f"{'PASS' if total_mb < TARGET_MB else 'FAIL'})"),
-    ]
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"{key:<{width}}  {value}")
+    if args.child:
+        _child(args.layouts, args.plays, args.workers, args.out)
+        return 0
+    with tempfile.TemporaryDirectory() as folder:
+        tmp = Path(folder)
+        builds = {"this": ROOT / "src"}
+        if args.against:
+            builds = {args.against: _previous_build(args.against, tmp / "previous"), **builds}
+        results: dict[str, list[dict[str, float]]] = {name: [] for name in builds}
+        if not args.cold:  # each build's kernels compiled into its cache first
+            for src in builds.values():
+                _run(src, 1, args.workers, tmp, cold=False, plays=2)
+        for round_ in range(args.rounds):
+            for name, src in builds.items():
+                result = _run(src, args.layouts, args.workers, tmp, args.cold)
+                results[name].append(result)
+                print(f"round {round_ + 1}: {_line(name, result)}", flush=True)
+    best = {name: min(runs, key=lambda r: r["wall_s"]) for name, runs in results.items()}
+    this = best["this"]
+    print(f"grid: default, {args.layouts} layouts, {this['plays']:.0f} plays, "
+          f"{this['workers']:.0f} workers, {'cold' if args.cold else 'warm'} numba cache; "
+          f"best of {args.rounds} round(s)")
+    for name, result in best.items():
+        print(_line(name, result))
+    memory_mb = this["main_mb"] + this["workers"] * this["worker_mb"]
+    verdict = ("PASS" if this["wall_s"] < TARGET_S else "FAIL") if args.layouts == 20 else \
+        "not judged: a part of the grid"
+    print(f"this build: {this['wall_s']:.1f} s (target < {TARGET_S:.0f} s for the full grid: "
+          f"{verdict}), memory {memory_mb:.0f} MB "
+          f"(target < {TARGET_MB:.0f} MB: {'PASS' if memory_mb < TARGET_MB else 'FAIL'})")
+    if args.against:
+        previous = best[args.against]
+        same = previous["hash"] == this["hash"]
+        print(f"against {args.against}: {previous['wall_s'] / this['wall_s']:.2f}x faster; "
+              f"records {'identical' if same else 'DIFFERENT'}")
+        return 0 if same else 1
     return 0
 
 

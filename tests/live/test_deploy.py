@@ -315,7 +315,7 @@ import greenloc, greenloc.hmm
 from greenloc.hmm import GaussianHMM, kernel_cache
 assert greenloc.__file__.startswith({site!r}), greenloc.__file__
 print(kernel_cache.describe())
-GaussianHMM.from_params([1.0], [[1.0]], [[-60.0]], [[4.0]])  # compiles a kernel
+GaussianHMM.from_params([1.0], [[1.0]], [[-60.0]], [[4.0]]).predict_proba([[-61.0]])  # compiles
 """
 
 
