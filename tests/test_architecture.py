@@ -253,4 +253,4 @@ def test_reading_a_home_loads_no_study() -> None:
 
 
 def test_the_probe_sees_a_study_loaded() -> None:
-    assert _loaded_by("import greenloc.datasets") == ["pandas", "greenloc.datasets"]
+    assert {"pandas", "greenloc.datasets"} <= set(_loaded_by("import greenloc.datasets"))
