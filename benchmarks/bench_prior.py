@@ -27,8 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.datasets.sphere import convert_sphere
-from greenloc.experiments.example import copy_example
 from greenloc.home.deployment import Deployment, read_deployment
+from greenloc.home.example import copy_example
 from greenloc.home.recording import Recording
 from greenloc.localiser.prior import WEAK_HIT_PROB, PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table

@@ -250,6 +250,8 @@ def test_reading_a_home_loads_no_study() -> None:
                            f"d = read_deployment({str(example)!r})\n"
                            f"read_recording({str(example / 'stream')!r}, d)")
     assert recording == ["pandas"]
+    example = _loaded_by("from greenloc.home.example import copy_example")  # greenloc example
+    assert set(example) <= {"pandas"}
 
 
 def test_the_probe_sees_a_study_loaded() -> None:

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from greenloc.cli import main
 from greenloc.energy.defaults import AP_W, WEARABLE_W
-from greenloc.home.folder import example_path
+from greenloc.home.example import example_path
 
 EXAMPLE = example_path()
 DEPLOYMENT = str(EXAMPLE / "deployment.toml")

@@ -615,7 +615,7 @@ def example(dst: Path) -> None:
     DST/deployment.toml (6 locations, 4 APs, a camera, two PIRs) and three
     5-minute recordings: train-1 and train-2 (labelled), stream (to localise).
     """
-    from greenloc.experiments.example import copy_example
+    from greenloc.home.example import copy_example
 
     click.echo(f"example: deployment and 3 recordings -> {copy_example(dst)}")
 

@@ -9,7 +9,8 @@ import numpy as np
 from greenloc.experiments.example import RECORDINGS, write_example
 from greenloc.hmm import GaussianHMM
 from greenloc.home.deployment import read_deployment
-from greenloc.home.folder import example_path, list_recordings, read_recording
+from greenloc.home.example import example_path
+from greenloc.home.folder import list_recordings, read_recording
 
 
 def files_under(root: Path) -> dict[str, bytes]:

@@ -8,7 +8,7 @@
     stream/            one 5-minute recording to localise (labels for scoring)
 
 The files generated with ``seed=0`` ship with the package;
-:func:`greenloc.home.folder.example_path` says where. The generator lives with the
+:func:`greenloc.home.example.example_path` says where. The generator lives with the
 experiments because it composes a data source (the simulator) with the format's
 writer; reading the example needs neither. ``docs/format.md`` describes the format and this example.
 
@@ -32,22 +32,17 @@ How the recordings are drawn (one generator per recording, from the seed):
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.errors import GreenlocError
 from greenloc.home.deployment import DEPLOYMENT_FILE, Deployment, Oracle, write_deployment
 from greenloc.home.folder import (
     Intervals,
     RecordingTables,
     RssTable,
-    example_path,
-    fresh_folder,
     write_recording,
 )
 from greenloc.seeding import DEPLOYMENT_STREAM, PLAYS_STREAM, child_rng, child_seed
@@ -165,33 +160,3 @@ def write_example(dst: str | os.PathLike[str], seed: int = 0) -> Path:
         tables = _recording(name, n_steps, sim, deployment, child_rng(recordings_seed, k))
         write_recording(tables, where / name)
     return where
-
-
-def copy_example(dst: str | os.PathLike[str]) -> Path:
-    """Copy the shipped example deployment into ``dst`` (a new or empty folder, or a
-    symbolic link to an empty folder: into the folder it leads to), whole or not at all:
-    into a temporary folder beside it, then moved to it."""
-    if not os.fspath(dst).strip():
-        raise GreenlocError("the example's folder is an empty path; give a folder name")
-    given = Path(dst)
-    where = fresh_folder(given, "choose another")
-    try:
-        where.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{where.name}.", suffix=".tmp", dir=where.parent))
-    except OSError as exc:
-        raise GreenlocError(f"{given}: cannot write the example ({exc.strerror})") from None
-    try:
-        shutil.copytree(example_path(), tmp, dirs_exist_ok=True)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o777 & ~mask)
-        if where.is_dir():
-            where.rmdir()  # empty (checked above)
-        os.replace(tmp, where)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise GreenlocError(f"{given}: cannot write the example ({exc.strerror})") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return given
