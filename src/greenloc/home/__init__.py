@@ -4,8 +4,9 @@
   oracles and what switches them, ``[timing]``; the tables ``[controller]``,
   ``[method]`` and ``[live]`` kept for the layers that check them);
 - :mod:`greenloc.home.folder`: a recording folder (``rss.csv``, ``oracles.csv``,
-  ``labels.csv``, ``corrections.csv``, ``recording.toml``), windowed, and the example
-  home shipped with greenloc (``data/example``);
+  ``labels.csv``, ``corrections.csv``, ``recording.toml``), windowed;
+- :mod:`greenloc.home.example`: the example home shipped with greenloc
+  (``data/example``) and its copy for a user (``greenloc example``);
 - :mod:`greenloc.home.recording`: :class:`~greenloc.home.recording.House` and
   :class:`~greenloc.home.recording.Recording`, plain arrays;
 - :mod:`greenloc.home.windows`, :mod:`greenloc.home.csvfile`: the windowing rules and
