@@ -97,10 +97,12 @@ def collect(link: Link, settle_s: float = SETTLE_S) -> dict[str, bytes]:
     found: dict[str, bytes] = {}
     last = [time.monotonic()]
 
-    def take(_client: Any, _userdata: Any, message: Any) -> None:
+    def take(client: Any, _userdata: Any, message: Any) -> None:
         last[0] = time.monotonic()
         if message.retain and message.payload:
             found[message.topic] = bytes(message.payload)
+        if message.qos:  # the link acknowledges by hand: the broker sends on
+            client.ack(message.mid, message.qos)
 
     link.client.on_message = take
     link.start()
@@ -148,8 +150,7 @@ def forget(deployment_file: str | os.PathLike[str], state: str | os.PathLike[str
             raise GreenlocError(f"the broker {broker} did not take every removal within 10 s; "
                                 "run --forget again")
     finally:
-        client.disconnect()
-        client.loop(0.1)
+        link.stop()
     for device in removed:
         log(f"forgot {device!r}: {len(by_device[device])} retained topic(s) removed")
     for device in kept:

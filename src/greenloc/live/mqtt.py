@@ -1,9 +1,13 @@
 """The paho-mqtt glue: broker addresses, credentials, TLS, and a connection that comes back.
 
-:class:`Link` wraps one paho client driven by the caller's loop (one thread: the
-messages, the clock and the publications never race). It subscribes again after
-every (re)connection, reconnects with exponential backoff when the broker goes
-away, and refuses to start when the broker rejects the credentials.
+:class:`Link` wraps one paho client. After the first connection paho's network thread
+keeps it up: it connects again by itself when the broker goes away
+(``reconnect_delay_set``, its loop's automatic reconnect). The link adds what paho
+does not do: it subscribes again after every connection, hands each message and each
+(re)connection to the caller's thread (one thread takes them, moves the clock and
+publishes: they never race), acknowledges a message once the caller has taken it
+(journaled), says in the log when the broker goes and comes back, and refuses to
+start when the broker cannot be reached or rejects the credentials.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import ipaddress
 import logging
 import os
+import queue
 import re
 import socket
 import ssl
@@ -28,22 +33,21 @@ from paho.mqtt.enums import CallbackAPIVersion, MQTTProtocolVersion
 from greenloc.errors import GreenlocError
 
 DEFAULT_PORTS = {"mqtt": 1883, "mqtts": 8883}
-BACKOFF_FIRST_S = 0.25
-BACKOFF_MAX_S = 1.0
-"""Longest wait between two tries to reach a broker that went away: back within a second
-or so of its return."""
+RECONNECT_DELAY_S = 1
+"""paho's wait between two tries to reach a broker that went away (its first and its
+longest, ``reconnect_delay_set``): back within a second or so of its return."""
 CONNECT_TIMEOUT_S = 10.0
 """How long the first connection may take (TCP, TLS and the broker's answer)."""
-PENDING_TIMEOUT_S = 10.0
-"""A reconnection the broker does not answer within this is dropped and tried again."""
 UNREACHABLE_LOG_S = 60.0
 """While the broker stays away, a line at most this often (the tries go on meanwhile)."""
 KEEPALIVE_S = 30
 SHORT_CONNECTION_S = 1.0
 SHORT_CONNECTIONS_HINT = 3
 """A connection the broker closes within :data:`SHORT_CONNECTION_S` of accepting it, this
-many times in a row, is said once with its likely cause (the backoff then keeps growing
-instead of starting again at each connection)."""
+many times in a row, is said once with its likely cause."""
+MAX_HANDED = 100
+"""Most messages handed to the caller per :meth:`Link.loop` (its clock and its play work
+get their turn between two batches)."""
 
 _log = logging.getLogger(__name__)
 _QUIET = logging.getLogger(f"{__name__}.quiet")
@@ -212,15 +216,11 @@ def probe(broker: Broker, credentials: Credentials, ca_file: str | os.PathLike[s
     try:
         link.start(timeout_s)
     finally:
-        try:
-            client.disconnect()
-            client.loop(0.01)
-        except (OSError, ValueError):
-            pass
+        link.stop()
 
 
 class Link:
-    """One connection to the broker, kept up by the caller's loop.
+    """One connection to the broker, kept up by paho's network thread.
 
     Parameters
     ----------
@@ -231,9 +231,10 @@ class Link:
     subscriptions : sequence of str
         Topic filters subscribed (QoS 1) after every connection.
     on_message : callable
-        ``(topic, payload, dup)`` for every message.
+        ``(topic, payload, dup)`` for every message, in the caller's thread
+        (:meth:`loop`); a QoS 1 message is acknowledged to the broker once it returns.
     on_connect : callable
-        Called after every connection (to publish the state).
+        Called after every connection (to publish the state), in the caller's thread.
     will : (topic, payload), optional
         The last will (retained, QoS 1).
     quiet : bool, default False
@@ -250,44 +251,43 @@ class Link:
         self._log = _QUIET if quiet else _log
         self.connected = False
         self.connections = 0
+        self._on_message = on_message
         self._on_connect = on_connect
+        self._events: queue.SimpleQueue[tuple[int, paho.MQTTMessage | None]] = \
+            queue.SimpleQueue()
+        """(the connection it came by, a message or None: a connection), oldest first."""
+        self._threaded = False
         self._refused: str | None = None
-        self._tried = False
-        self._pending = False
-        self._retry_at = 0.0
-        self._backoff = BACKOFF_FIRST_S
-        self._pending_until = 0.0
         self._failures = 0
         self._lost_at = 0.0
         self._next_report = 0.0
         self._connected_at = 0.0
-        self._backoff_before = BACKOFF_FIRST_S
         self._short = 0
         self._subscribing: dict[int, list[str]] = {}
         if will is not None:
             client.will_set(will[0], will[1], qos=1, retain=True)
+        client.manual_ack_set(True)  # acknowledged once journaled (:meth:`_hand`)
+        client.reconnect_delay_set(RECONNECT_DELAY_S, RECONNECT_DELAY_S)
         client.on_connect = self._connected
+        client.on_connect_fail = self._connect_failed
         client.on_disconnect = self._disconnected
         client.on_subscribe = self._subscribed
-        client.on_message = lambda _c, _u, m: on_message(m.topic, bytes(m.payload), bool(m.dup))
+        client.on_message = lambda _c, _u, m: self._events.put((self.connections, m))
 
-    # -------------------------------------------------------------- callbacks
+    # -------------------------------------------------------------- paho's callbacks
     def _connected(self, client: paho.Client, _userdata: Any, _flags: Any, reason: Any,
                    _properties: Any) -> None:
         if reason.is_failure:
             self._refused = str(reason)
-            self._pending = False
             if self.connections:  # at start, start() says it in one line
                 self._log.info(f"the broker {self.broker} refused the connection: {reason}")
             return
         self.connected = True
-        self._pending = False
         self.connections += 1
         sock = client.socket()
         if isinstance(sock, socket.socket):  # small messages go out at once (no Nagle)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._connected_at = time.monotonic()
-        self._backoff_before, self._backoff = self._backoff, BACKOFF_FIRST_S
         if self._failures:
             self._log.info(f"connected to {self.broker} (again, after {self._failures} "
                            f"failed tr{'y' if self._failures == 1 else 'ies'}, "
@@ -300,7 +300,17 @@ class Link:
             _, mid = client.subscribe([(t, 1) for t in self.subscriptions])
             if mid is not None:
                 self._subscribing[mid] = list(self.subscriptions)
-        self._on_connect()
+        self._events.put((self.connections, None))
+
+    def _connect_failed(self, _client: paho.Client, _userdata: Any) -> None:
+        """paho's try to reconnect found no broker (it tries again)."""
+        self._failures += 1
+        now = time.monotonic()
+        if now >= self._next_report:
+            self._log.info(f"cannot reach the broker {self.broker}; trying every "
+                           f"{RECONNECT_DELAY_S:g} s" + (f" ({self._failures} tries so far)"
+                                                         if self._failures > 1 else ""))
+            self._next_report = now + UNREACHABLE_LOG_S
 
     def _disconnected(self, _client: paho.Client, _userdata: Any, _flags: Any, reason: Any,
                       _properties: Any) -> None:
@@ -316,7 +326,6 @@ class Link:
             self._short = 0
             return
         self._short += 1
-        self._backoff = min(self._backoff_before * 2, BACKOFF_MAX_S)
         if self._short == SHORT_CONNECTIONS_HINT:
             self._log.info(f"the broker closed the connection within "
                            f"{SHORT_CONNECTION_S:g} s of accepting it {self._short} times in "
@@ -334,18 +343,17 @@ class Link:
 
     # -------------------------------------------------------------- driving
     def start(self, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
-        """Connect once: a broker that cannot be reached, that refuses the credentials or
-        the TLS handshake, or that does not answer within ``timeout_s`` is one
-        :class:`GreenlocError` (nothing is logged before it)."""
+        """Connect once, then leave the connection to paho's network thread: a broker
+        that cannot be reached, that refuses the credentials or the TLS handshake, or
+        that does not answer within ``timeout_s`` is one :class:`GreenlocError` (nothing
+        is logged before it)."""
         deadline = time.monotonic() + timeout_s
-        self._tried = True
         self.client.connect_timeout = min(timeout_s, self.client.connect_timeout)
         try:
             self.client.connect(self.broker.host, self.broker.port, KEEPALIVE_S)
         except (OSError, ssl.SSLError, ValueError) as exc:
             raise GreenlocError(connect_error(self.broker, exc)) from None
-        self._pending = True
-        while not self.connections:  # accepted once: a loss from now on is reconnected
+        while not self.connections:
             code = self.client.loop(timeout=0.05)
             if self.connections:
                 break
@@ -359,47 +367,26 @@ class Link:
             if time.monotonic() > deadline:
                 raise GreenlocError(f"no answer from the broker {self.broker} within "
                                     f"{timeout_s:g} s; is it an MQTT broker?")
+        self.client.loop_start()  # accepted once: a loss from now on is paho's to reconnect
+        self._threaded = True
 
     def loop(self, timeout_s: float) -> None:
-        """Serve the network for up to ``timeout_s``; reconnect when it is time (every
-        :data:`BACKOFF_MAX_S` at most while the broker is away)."""
-        now = time.monotonic()
-        if self._pending and not self.connected and now > self._pending_until:
-            self._pending = False  # no answer to that try: another one
-            self._retry_at = now
-        if self.connected or self._pending:
-            if self.client.loop(timeout=timeout_s) != paho.MQTT_ERR_SUCCESS:
-                if self.connected:
-                    self._lost_at = time.monotonic()
-                self.connected = self._pending = False
-            return
-        if now < self._retry_at:
-            time.sleep(min(timeout_s, self._retry_at - now))
-            return
-        self._refused = None
-        try:
-            if self._tried:
-                self.client.reconnect()
-            else:
-                self._tried = True
-                self.client.connect(self.broker.host, self.broker.port, KEEPALIVE_S)
-            self._pending = True
-            self._pending_until = now + PENDING_TIMEOUT_S
-        except (OSError, ssl.SSLError) as exc:
-            self._failures += 1
-            if now >= self._next_report:
-                self._log.info(f"cannot reach the broker {self.broker} ({exc}); trying "
-                               f"every {BACKOFF_MAX_S:g} s"
-                               + (f" ({self._failures} tries so far)"
-                                  if self._failures > 1 else ""))
-                self._next_report = now + UNREACHABLE_LOG_S
-        self._retry_at = now + self._backoff
-        self._backoff = min(self._backoff * 2, BACKOFF_MAX_S)
-
-    def flush(self) -> None:
-        """Write what the callbacks published (paho holds it back until the next loop)."""
-        if self.connected:
-            self.client.loop_write()
+        """Hand what came since the last call to the caller (each message to
+        ``on_message``, each connection to ``on_connect``), at most :data:`MAX_HANDED`
+        messages; wait up to ``timeout_s`` for the first."""
+        for handed in range(MAX_HANDED):
+            try:
+                session, message = (self._events.get(timeout=timeout_s)
+                                    if handed == 0 and timeout_s > 0
+                                    else self._events.get_nowait())
+            except queue.Empty:
+                return
+            if message is None:
+                self._on_connect()
+                continue
+            self._on_message(message.topic, bytes(message.payload), bool(message.dup))
+            if message.qos and session == self.connections:  # by this connection: taken
+                self.client.ack(message.mid, message.qos)
 
     def publish(self, topic: str, payload: str, *, retain: bool = False, qos: int = 0) -> None:
         """Send one message (QoS 0 ones are dropped while the broker is away)."""
@@ -414,7 +401,14 @@ class Link:
             deadline = time.monotonic() + 2.0
             while not all(i.is_published() for i in infos) and time.monotonic() < deadline \
                     and self.connected:
-                self.client.loop(0.05)
+                time.sleep(0.02)
         self.connected = False
-        self.client.disconnect()
-        self.client.loop(0.1)
+        if self._threaded:
+            self.client.disconnect()
+            self.client.loop_stop()
+            return
+        try:  # never handed to paho's thread (a probe, a failed start)
+            self.client.disconnect()
+            self.client.loop(0.01)
+        except (OSError, ValueError):
+            pass

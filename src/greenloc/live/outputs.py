@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
 from typing import Any
 
 from greenloc.errors import GreenlocError
@@ -81,8 +80,6 @@ class Outputs:
         self.status = Status(config, publish)
         self.counters = Counters(config, stats, state, writer, publish)
         self.bootstrap: Bootstrap | None = None
-        self.flush: Callable[[], None] = lambda: None
-        """Sends what was published at once (the service sets the MQTT client's)."""
         self.replaying = False
         """The journal is being replayed: every output off but the logs and checkpoints."""
         self._safe_when_away = config.safe_when_away
@@ -116,11 +113,6 @@ class Outputs:
         elif not track.away:  # silent for away_seconds: no longer asks for the oracles
             track.away = True
             self.switch_cameras()
-
-    def windows_closed(self) -> None:
-        """Send the estimates at once."""
-        if not self.replaying:
-            self.flush()
 
     def play_started(self, play: int, header: dict[str, Any]) -> None:
         """Journal the messages of ``play`` in its own segment. The earlier segments go

@@ -1,11 +1,12 @@
 """``greenloc serve``: the live localiser on an MQTT broker.
 
-One thread runs everything: the paho client's network loop delivers each message
-to the :class:`~greenloc.live.engine.Engine`, which journals it before the broker
-is acknowledged and publishes the live estimates as windows end; between
-messages the loop processes the plays that ended (so the estimates are out
-before a play's work starts), moves the wall clock (``--clock wall``),
-reconnects with backoff when the broker goes away, and publishes the counters.
+One thread runs the service: paho's network thread (which connects again by itself
+when the broker goes away) hands each message over (:class:`~greenloc.live.mqtt.Link`)
+to the :class:`~greenloc.live.engine.Engine`, which journals it before the broker is
+acknowledged and publishes the live estimates as windows end; between messages the
+loop processes the plays that ended (a slice at a time, so the estimates are out
+before a play's work starts), moves the wall clock (``--clock wall``) and publishes
+the counters.
 Checkpoints are written by the engine's writer thread. SIGTERM or SIGINT stops
 the service cleanly (``offline`` published, checkpoints flushed); a ``kill -9``
 loses nothing either (see :mod:`greenloc.live.journal`).
@@ -217,7 +218,6 @@ def serve(options: ServeOptions) -> dict[str, Any]:
                                                                      time.time()),
                 on_connect=engine.on_connect, will=engine.status.offline)
     holder["link"] = link
-    engine.outputs.flush = link.flush
     stopping: list[int] = []
 
     def stop(signum: int, _frame: FrameType | None) -> None:
@@ -271,7 +271,6 @@ def _run(engine: Engine, link: Link, clock: Clock, stats_s: float,
         if clock == "wall":
             tracking.advance(time.time())
         if tracking.due:
-            link.flush()  # the estimates out before the plays' work
             tracking.process_due(budget_s=PLAY_WORK_SLICE_S)  # a slice, then the network
         engine.writer.check()
         engine.check_switches()

@@ -55,10 +55,6 @@ class Sink(Protocol):
         (none, one, or with a lag the play's last ones at its end)."""
         ...
 
-    def windows_closed(self) -> None:
-        """Every device's estimate of the windows that ended is out."""
-        ...
-
     def play_started(self, play: int, header: dict[str, Any]) -> None:
         """Messages from now on belong to play ``play`` (``header``: the state then)."""
         ...
@@ -356,7 +352,6 @@ class Tracking:
             if track.open_play == play:
                 self.sink.estimate(track, track.close_window(local, start, end,
                                                              self.lag_windows), end)
-        self.sink.windows_closed()
         if local == self.play_windows - 1:
             for track in self.tracks.values():
                 if track.open_play == play:
