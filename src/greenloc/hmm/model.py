@@ -12,12 +12,8 @@ from numpy.typing import ArrayLike, NDArray
 from greenloc.errors import GreenlocError
 from greenloc.hmm import _kernels
 from greenloc.hmm._validation import as_batch, check_evidence, check_hearprob, check_params
-from greenloc.hmm.stats import (
-    GaussianStats,
-    hearing_probabilities,
-    shrunk_variances,
-    transition_counts,
-)
+from greenloc.hmm.em import MIN_SAMPLES, fitted_gaussians, start_probabilities, transition_rows
+from greenloc.hmm.stats import SufficientStats, hearing_probabilities
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -128,7 +124,7 @@ class GaussianHMM:
     hearprob_ = _Parameter()
 
     def __init__(self, *, min_std_db: float = 1.0, smoothing: float = 1.0,
-                 min_samples: int = 2, missing: str = "ignore",
+                 min_samples: int = MIN_SAMPLES, missing: str = "ignore",
                  hear_prior: float = 2.0, std_prior: float = 0.0) -> None:
         if not min_std_db > 0:
             raise GreenlocError(f"min_std_db must be positive, got {min_std_db!r}")
@@ -396,24 +392,18 @@ class GaussianHMM:
             raise GreenlocError(
                 f"n_states={n} is too small for the labels (largest label {max_label})")
         x_all = np.concatenate(seqs)
-        s_all = np.concatenate(labs)
-        keep = s_all >= 0
-        x_lab, s_lab = x_all[keep], s_all[keep]
+        x_lab = x_all[np.concatenate(labs) >= 0]
         if x_lab.shape[0] == 0:
             raise GreenlocError("fit() got no labelled step (every label is -1)")
-        stats = GaussianStats.from_labels(x_lab, s_lab, n)
-        self.means_, self.stds_ = _fit_emissions(x_lab, stats, self.min_std_db,
-                                                 self.min_samples, self.std_prior)
+        stats = SufficientStats.from_labels(seqs, labs, n)
+        pooled = _pooled_gaussians(x_lab, n, self.min_std_db)
+        self.means_, self.stds_ = fitted_gaussians(
+            stats.emissions, lambda *_: pooled, min_samples=self.min_samples,
+            std_prior=self.std_prior, min_std_db=self.min_std_db)
         if self.missing == "hear":
-            self.hearprob_ = hearing_probabilities(stats, self.hear_prior)
-        self.transmat_ = _fit_transitions(labs, n, self.smoothing)
-        first = np.zeros(n)
-        for lab in labs:
-            valid = lab[lab >= 0]
-            if valid.size:
-                first[valid[0]] += 1.0
-        first += max(self.smoothing, 1e-12)
-        self.startprob_ = first / first.sum()
+            self.hearprob_ = hearing_probabilities(stats.emissions, self.hear_prior)
+        self.transmat_ = transition_rows(stats.moves, self.smoothing)
+        self.startprob_ = start_probabilities(stats.first, self.smoothing)
         self.check()
         return self
 
@@ -506,33 +496,18 @@ def _as_labelled_list(sequences: ArrayLike | Sequence[ArrayLike],
     return seqs, labs
 
 
-def _fit_emissions(x: FloatArray, stats: GaussianStats, min_std: float,
-                   min_samples: int, std_prior: float) -> tuple[FloatArray, FloatArray]:
-    n_states, n_aps = stats.mass.shape
+def _pooled_gaussians(x: FloatArray, n_states: int, min_std: float
+                      ) -> tuple[FloatArray, FloatArray]:
+    """The fit's prior of a pair with too few readings: per AP, the (maximum-likelihood)
+    Gaussian of all its readings ``x`` (T, M), the standard deviation floored at
+    ``min_std``, in every state; NaN means (and ``min_std``) for an AP never heard."""
+    n_aps = x.shape[1]
     means = np.full((n_states, n_aps), np.nan)
-    stds = np.full((n_states, n_aps), np.nan)
-    mean, var = stats.moments()
-    var = shrunk_variances(var, stats.mass, stats.mass >= min_samples, std_prior)
+    stds = np.full((n_states, n_aps), min_std)
     for k in range(n_aps):
         col = x[:, k]
-        heard = ~np.isnan(col)
-        if not heard.any():
-            stds[:, k] = min_std  # AP never heard: NaN means leave it out everywhere
-            continue
-        pooled_mean = float(col[heard].mean())
-        pooled_std = max(float(col[heard].std()), min_std)
-        ok = stats.mass[:, k] >= min_samples
-        means[:, k] = np.where(ok, mean[:, k], pooled_mean)
-        stds[:, k] = np.maximum(np.sqrt(np.where(ok, var[:, k], pooled_std**2)), min_std)
+        heard = col[~np.isnan(col)]
+        if heard.size:
+            means[:, k] = float(heard.mean())
+            stds[:, k] = max(float(heard.std()), min_std)
     return means, stds
-
-
-def _fit_transitions(labs: list[IntArray], n_states: int, smoothing: float) -> FloatArray:
-    counts = np.zeros((n_states, n_states))
-    for lab in labs:
-        counts += transition_counts(lab, n_states)
-    counts += smoothing
-    rows = counts.sum(axis=1, keepdims=True)
-    empty = rows[:, 0] == 0
-    counts[empty] = np.eye(n_states)[empty]  # no data, no smoothing: stay put
-    return counts / counts.sum(axis=1, keepdims=True)

@@ -9,7 +9,13 @@
   learn the hearing probabilities from (:meth:`~GaussianStats.listened`).
 * :func:`shrunk_variances`: the per (state, AP) variances shrunk towards the AP's
   pooled within-state variance.
-* :func:`transition_counts`: counts of moves between consecutive labelled steps.
+* :func:`beta_rates`: hearing rates shrunk towards a prior rate (the hearing
+  probabilities' M-step); :func:`hearing_probabilities`, the fit's.
+* :func:`transition_counts`: counts of moves between consecutive labelled steps;
+  :func:`one_hot`: hard labels as weights.
+* :class:`SufficientStats`: what the M-step (:mod:`greenloc.hmm.mstep`) reads, the
+  weighted state occupancy and emission moments (a :class:`GaussianStats`), the
+  moves, the first steps and, optionally, the hearing counts (the windows listened).
 * :func:`sample_gaussians`: the Gaussian of a complete calibration sample (every
   reading present), with the unbiased variance.
 """
@@ -20,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from greenloc.errors import GreenlocError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -159,10 +167,19 @@ def hearing_probabilities(stats: GaussianStats, prior: float) -> FloatArray:
     heard = stats.mass
     windows = stats.windows
     house = house_rate(heard, np.broadcast_to(windows[:, None], heard.shape))
-    p = (heard + prior * house) / (windows[:, None] + prior)
+    p = beta_rates(heard, windows[:, None], house, prior)
     never = heard.sum(axis=0) == 0
     p[:, never] = house[never]
     return clip_hearing(p)
+
+
+def beta_rates(heard: FloatArray, listened: FloatArray, prior_rate: FloatArray,
+               prior_windows: float) -> FloatArray:
+    """Hearing rates with a Beta prior: ``(heard + kappa p0) / (listened + kappa)``, the
+    prior rate ``p0`` worth ``kappa = prior_windows`` windows (the hearing
+    probabilities' M-step, of the fit and of the adaptive update; not clipped)."""
+    return np.asarray((heard + prior_windows * prior_rate) / (listened + prior_windows),
+                      dtype=np.float64)
 
 
 def house_rate(heard: FloatArray, listened: FloatArray) -> FloatArray:
@@ -185,6 +202,90 @@ def transition_counts(labels: IntArray, n_states: int) -> FloatArray:
     counts = np.zeros((n_states, n_states))
     np.add.at(counts, (prev[ok], nxt[ok]), 1.0)
     return counts
+
+
+def one_hot(labels: IntArray, n_states: int) -> FloatArray:
+    """Hard labels (T,) as weights (T, N): a one in the labelled state, a row of zeros
+    where unlabelled (:data:`NO_LABEL`); a label outside ``[0, n_states)`` is refused."""
+    labels = np.asarray(labels)
+    if labels.ndim != 1:
+        raise GreenlocError(f"labels must be a vector (T,), got shape {labels.shape}")
+    if ((labels < NO_LABEL) | (labels >= n_states)).any():
+        raise GreenlocError(f"labels must be in [0, {n_states}) or {NO_LABEL} for none")
+    out = np.zeros((labels.shape[0], n_states))
+    ok = labels != NO_LABEL
+    out[np.flatnonzero(ok), labels[ok]] = 1.0
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class SufficientStats:
+    """The weighted sufficient statistics of sequences that the M-step reads.
+
+    Attributes
+    ----------
+    emissions : GaussianStats
+        The state occupancy (``windows``) and, per (state, AP), the weight of the
+        readings (``mass``: the hearing counts' heard windows), their sum and sum of
+        squares.
+    moves : ndarray (N, N)
+        Weighted moves ``i -> j`` between consecutive steps.
+    first : ndarray (N,)
+        Weight of each state at the first weighted step of each sequence.
+    listened : ndarray (N, M) or None
+        Per (state, AP), the weight of the windows in which the AP was listening
+        (:meth:`GaussianStats.listened`); None where the M-step does not use it.
+    """
+
+    emissions: GaussianStats
+    moves: FloatArray
+    first: FloatArray
+    listened: FloatArray | None = None
+
+    @classmethod
+    def empty(cls, n_states: int, n_aps: int) -> SufficientStats:
+        """Zero statistics: what sequences are added to."""
+        zeros = np.zeros((n_states, n_aps))
+        return cls(GaussianStats(zeros, zeros, zeros, np.zeros(n_states)),
+                   np.zeros((n_states, n_states)), np.zeros(n_states))
+
+    @classmethod
+    def from_labels(cls, sequences: list[FloatArray], labels: list[IntArray],
+                    n_states: int) -> SufficientStats:
+        """Statistics of labelled sequences (RSS (T_i, M), labels (T_i,), ``NO_LABEL``
+        unlabelled): the emissions of the labelled steps of every sequence together
+        (:meth:`GaussianStats.from_labels`), the moves between consecutive labelled
+        steps (:func:`transition_counts`) and each sequence's first labelled step."""
+        x_all, s_all = np.concatenate(sequences), np.concatenate(labels)
+        keep = s_all != NO_LABEL
+        moves = np.zeros((n_states, n_states))
+        first = np.zeros(n_states)
+        for lab in labels:
+            moves += transition_counts(lab, n_states)
+            valid = lab[lab != NO_LABEL]
+            if valid.size:
+                first[valid[0]] += 1.0
+        return cls(GaussianStats.from_labels(x_all[keep], s_all[keep], n_states), moves,
+                   first)
+
+    @classmethod
+    def from_weights(cls, x: FloatArray, weights: FloatArray) -> SufficientStats:
+        """Statistics of one sequence ``x`` (T, M) weighted by ``weights`` (T, N): the
+        moves are the products of consecutive steps' weights (for hard labels, as
+        :func:`one_hot`, the counts of :func:`transition_counts`), the first step is the
+        first with some weight."""
+        on = np.flatnonzero(weights.sum(axis=1) > 0)
+        first = weights[on[0]] if on.size else np.zeros(weights.shape[1])
+        return cls(GaussianStats.from_responsibilities(x, weights),
+                   weights[:-1].T @ weights[1:], first)
+
+    def __add__(self, other: SufficientStats) -> SufficientStats:
+        a, b = self.emissions, other.emissions
+        listened = None if self.listened is None or other.listened is None else \
+            self.listened + other.listened
+        return SufficientStats(GaussianStats(a.mass + b.mass, a.total + b.total,
+                                             a.total_sq + b.total_sq, a.windows + b.windows),
+                               self.moves + other.moves, self.first + other.first, listened)
 
 
 def sample_gaussians(samples: FloatArray, min_std: float) -> tuple[FloatArray, FloatArray]:

@@ -1,0 +1,134 @@
+"""The re-estimation seam: one E-step and the M-step's estimators, with their priors.
+
+Every way the model is (re-)estimated goes through here, in the shape of hmmlearn's
+EM (accumulate the weighted sufficient statistics, then the M-step): the fit from
+labels (:meth:`GaussianHMM.fit <greenloc.hmm.GaussianHMM.fit>`), the fit from the
+oracles' evidence (:func:`greenloc.localiser.fit_starting_model`) and the update
+methods (:mod:`greenloc.reestimate`). What tells them apart is the weights they give
+the windows (labels, or the posterior of :func:`e_step`) and the prior each
+parameter is shrunk towards:
+
+* :func:`e_step`: the posterior weights of a sequence under a model, given
+  evidence (the oracles' log-likelihoods), zero where no oracle speaks.
+* :func:`gaussian_update`: per (state, AP), the prior Gaussian and the data's
+  (weighted moments) blended by a weight in [0, 1], by moment matching (the
+  conjugate update): weight 1 is the data's maximum-likelihood Gaussian, 0 the
+  prior. :func:`fitted_gaussians` is the fit's use of it: the data's where a pair
+  holds ``min_samples`` readings, a fallback prior elsewhere.
+* :func:`transition_rows`: rows of moves plus a prior's pseudo-moves (Dirichlet),
+  normalised; or the paper's blend, each row's moves scaled to a share first.
+* :func:`start_probabilities`: the first steps plus a pseudo-count.
+* :func:`~greenloc.hmm.stats.beta_rates` (hearing probabilities) and the
+  statistics themselves, :class:`~greenloc.hmm.stats.SufficientStats`, are in
+  :mod:`greenloc.hmm.stats`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from greenloc.hmm.stats import GaussianStats, shrunk_variances
+
+if TYPE_CHECKING:
+    from greenloc.hmm.model import GaussianHMM
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+MIN_SAMPLES = 2
+"""Readings a (state, AP) pair needs for a Gaussian of its own in a fit (the
+estimator's default ``min_samples``)."""
+
+Fallback = Callable[[FloatArray, FloatArray, BoolArray], tuple[FloatArray, FloatArray]]
+"""The prior of a fit's pairs without enough readings: from the data's means, standard
+deviations and which pairs have enough (all (N, M)), the prior's means and standard
+deviations (N, M)."""
+
+
+def e_step(model: GaussianHMM, rss_dbm: FloatArray, evidence: FloatArray | None,
+           speaks: BoolArray | None = None) -> FloatArray:
+    """The posterior weights (T, N) of one sequence under ``model`` with ``evidence``
+    (T, N) log-likelihoods added (a hard oracle's ``-inf`` elsewhere, a weak sensor's
+    scaled table), rows of zeros where ``speaks`` (T,) is False (the windows no oracle
+    speaks about teach nothing); ``speaks`` None weighs every window."""
+    if speaks is None:
+        return model.predict_proba(rss_dbm, evidence)
+    if not speaks.any():
+        return np.zeros((rss_dbm.shape[0], model.n_states))
+    return np.asarray(model.predict_proba(rss_dbm, evidence) * speaks[:, None],
+                      dtype=np.float64)
+
+
+def gaussian_update(mean: FloatArray, var: FloatArray, weight: FloatArray,
+                    prior_mean: FloatArray, prior_var: FloatArray,
+                    var_floor: float) -> tuple[FloatArray, FloatArray]:
+    """Means and standard deviations (N, M): the prior Gaussian and the data's blended.
+
+    ``mu' = (1 - w) mu0 + w m`` and ``var' = (1 - w) var0 + w s2 + w (1 - w) (mu0 -
+    m)^2`` (the moment-matched mixture; with ``w = n / (n + kappa)`` the conjugate
+    posterior of a prior worth ``kappa`` readings), ``var'`` floored at
+    ``var_floor``. A pair with ``w = 0`` is the prior's, whatever the data (NaN where
+    it has none); a pair whose mean stays NaN (an AP left out) keeps the prior's
+    standard deviation.
+    """
+    w = weight
+    blend = w > 0
+    new_mean = np.where(blend, (1 - w) * prior_mean + w * mean, prior_mean)
+    new_var = np.where(blend, (1 - w) * prior_var + w * var
+                       + w * (1 - w) * (prior_mean - mean) ** 2, prior_var)
+    stds = np.where(np.isnan(new_mean), np.sqrt(prior_var),
+                    np.sqrt(np.maximum(new_var, var_floor)))
+    return np.asarray(new_mean, dtype=np.float64), np.asarray(stds, dtype=np.float64)
+
+
+def fitted_gaussians(stats: GaussianStats, fallback: Fallback, *, min_samples: int,
+                     std_prior: float, min_std_db: float) -> tuple[FloatArray, FloatArray]:
+    """A fit's emissions: per (state, AP) the data's Gaussian where it holds at least
+    ``min_samples`` readings (its variance shrunk towards the AP's pooled one by
+    ``std_prior`` readings, :func:`~greenloc.hmm.stats.shrunk_variances`), the
+    ``fallback`` prior's elsewhere; standard deviations floored at ``min_std_db``
+    (:func:`gaussian_update` with weights of one and zero)."""
+    ok = stats.mass >= min_samples
+    mean, var = stats.moments()
+    var = shrunk_variances(var, stats.mass, ok, std_prior)
+    prior_means, prior_stds = fallback(mean, np.sqrt(var), ok)
+    return gaussian_update(mean, var, ok.astype(np.float64), prior_means, prior_stds**2,
+                           min_std_db**2)
+
+
+def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
+                    blend: FloatArray | None = None,
+                    zeros_of: FloatArray | None = None) -> FloatArray:
+    """Row-stochastic transitions (N, N) from weighted ``moves`` and a ``prior``.
+
+    Without ``blend``, ``prior`` is pseudo-moves (a Dirichlet prior, (N, N) or one
+    number for every cell): row ``i`` is ``moves_i + prior_i``, normalised. With
+    ``blend`` (N,) the moves of each row that has some are first scaled to a total
+    of ``blend[i]``: with ``prior = (1 - blend) T`` that is the paper's blend of the
+    row ``T_i`` with the moves' shares. ``zeros_of`` (N, N): the moves where it is
+    zero are dropped (an impossible move stays impossible). A row with nothing,
+    neither moves nor prior, stays put.
+    """
+    counts = moves if zeros_of is None else np.where(zeros_of == 0.0, 0.0, moves)
+    if blend is None:
+        rows = counts + prior
+    else:
+        n = counts.sum(axis=1, keepdims=True)
+        shares = np.divide(blend[:, None] * counts, n, out=np.zeros_like(counts),
+                           where=n > 0)
+        rows = prior + shares
+    rows = np.array(rows, dtype=np.float64)
+    empty = rows.sum(axis=1) == 0
+    rows[empty] = np.eye(rows.shape[0])[empty]
+    return np.asarray(rows / rows.sum(axis=1, keepdims=True), dtype=np.float64)
+
+
+def start_probabilities(first: FloatArray, smoothing: float) -> FloatArray:
+    """The start distribution: each state's weight at the sequences' first steps plus
+    ``smoothing`` (at least 1e-12, so that no state is ruled out), normalised."""
+    counts = first + max(smoothing, 1e-12)
+    return np.asarray(counts / counts.sum(), dtype=np.float64)
