@@ -40,11 +40,13 @@ from numpy.typing import NDArray
 
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
+from greenloc.hmm.em import gaussian_update, transition_rows
 from greenloc.hmm.stats import (
     GaussianStats,
     clip_hearing,
     house_rate,
     listening_aps,
+    one_hot,
     transition_counts,
 )
 from greenloc.observations import NO_LABEL
@@ -118,19 +120,6 @@ class ReestimationConfig:
             raise GreenlocError(
                 f"hear_pseudocounts must be >= 0 (inf: hearing kept), got "
                 f"{self.hear_pseudocounts!r}")
-
-
-def one_hot(labels: NDArray[np.int64], n_states: int) -> FloatArray:
-    """Hard labels (T,) as responsibilities (T, N); a row of zeros where unlabelled."""
-    labels = np.asarray(labels)
-    if labels.ndim != 1:
-        raise GreenlocError(f"labels must be a vector (T,), got shape {labels.shape}")
-    if ((labels < NO_LABEL) | (labels >= n_states)).any():
-        raise GreenlocError(f"labels must be in [0, {n_states}) or {NO_LABEL} for none")
-    resp = np.zeros((labels.shape[0], n_states))
-    ok = labels != NO_LABEL
-    resp[np.flatnonzero(ok), labels[ok]] = 1.0
-    return resp
 
 
 def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
@@ -211,54 +200,44 @@ def _blend_hearing(hearprob: FloatArray, stats: GaussianStats, listening: NDArra
 def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray,
                      stats: GaussianStats,
                      cfg: ReestimationConfig) -> tuple[FloatArray, FloatArray]:
-    heard = ~np.isnan(x)
+    """The engine's Gaussian M-step (:func:`~greenloc.hmm.em.gaussian_update`) with the
+    paper's weights: the old Gaussian of a known pair is the prior, blended with weight
+    ``w`` (module notes); an AP modelled nowhere so far has the play's house-wide
+    Gaussian as the prior of every state, blended with the states' samples with their
+    evidence weight (with emission pseudo-counts) or replaced by them (without)."""
     mass = stats.mass                                   # (N, M) responsibility per pair
     m, s2 = stats.moments()
     update = mass >= cfg.min_mass
     kappa = cfg.emission_pseudocounts
     w = cfg.weight * mass / (mass + kappa) if kappa > 0 else np.full_like(mass, cfg.weight)
-    mu, var = means.copy(), stds**2
     known = ~np.isnan(means)
-    blend = update & known
-    new_mu = np.where(blend, (1 - w) * mu + w * m, mu)
-    # the moment-matching formula of the docstring, in its cancellation-free form
-    new_var = np.where(blend, (1 - w) * var + w * s2 + w * (1 - w) * (mu - m) ** 2, var)
-    # an AP modelled nowhere so far: states with samples take them, the others the
-    # play's house-wide Gaussian of that AP, so that no state is favoured; with
-    # emission pseudo-counts the house-wide Gaussian stands for the old one of every
-    # state, and the states' samples are blended into it with their evidence weight
+    prior_mu, prior_var = means, stds**2
+    weight = np.where(update & known, w, 0.0)
     learn = update & ~known
-    for k in np.flatnonzero(learn.any(axis=0)):
-        col = x[heard[:, k], k]
-        pooled_mu = float(col.mean())
-        pooled_var = max(float(col.var()), cfg.var_floor_db2)
-        if kappa > 0:
-            wk = w[:, k]
-            mk = np.where(learn[:, k], m[:, k], pooled_mu)
-            sk = np.where(learn[:, k], s2[:, k], pooled_var)
-            learned_mu = (1 - wk) * pooled_mu + wk * mk
-            learned_var = (1 - wk) * pooled_var + wk * sk + wk * (1 - wk) * (pooled_mu - mk) ** 2
-        else:
-            learned_mu, learned_var = m[:, k], s2[:, k]
-        new_mu[:, k] = np.where(learn[:, k], learned_mu, pooled_mu)
-        new_var[:, k] = np.where(learn[:, k], learned_var, pooled_var)
-    new_var = np.maximum(new_var, cfg.var_floor_db2)
-    stds_out = np.where(np.isnan(new_mu), stds, np.sqrt(new_var))
-    return new_mu, stds_out
+    if learn.any():
+        prior_mu, prior_var = prior_mu.copy(), prior_var.copy()
+        heard = ~np.isnan(x)
+        for k in np.flatnonzero(learn.any(axis=0)):
+            col = x[heard[:, k], k]
+            prior_mu[:, k] = float(col.mean())
+            prior_var[:, k] = max(float(col.var()), cfg.var_floor_db2)
+        weight = np.where(learn, w if kappa > 0 else 1.0, weight)
+    return gaussian_update(m, s2, weight, prior_mu, prior_var, cfg.var_floor_db2)
 
 
 def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
                        cfg: ReestimationConfig) -> FloatArray:
+    """The engine's transition estimator (:func:`~greenloc.hmm.em.transition_rows`)
+    with the paper's blend: each row with moves in the play is blended with their
+    shares by ``w_i = w n_i / (n_i + kappa)`` (module notes)."""
     n = transmat.shape[0]
     if labels.shape[0] and ((labels < NO_LABEL) | (labels >= n)).any():
         raise GreenlocError(f"transition labels must be in [0, {n}) or {NO_LABEL} for none")
     counts = transition_counts(labels, n)
     if cfg.keep_zero_transitions:
         counts[transmat == 0.0] = 0.0
-    row_sum = counts.sum(axis=1, keepdims=True)
-    rows = row_sum[:, 0] > 0
-    out = transmat.copy()
-    n = row_sum[rows]
-    w = cfg.weight * n / (n + cfg.transition_pseudocounts)
-    out[rows] = (1 - w) * transmat[rows] + w * counts[rows] / n
-    return out / out.sum(axis=1, keepdims=True)
+    moves = counts.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.where(moves > 0, cfg.weight * moves / (moves + cfg.transition_pseudocounts),
+                         0.0)
+    return transition_rows(counts, (1 - share)[:, None] * transmat, blend=share)
