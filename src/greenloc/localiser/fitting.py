@@ -9,7 +9,7 @@ objects.
 A recording with labels is fitted from its labels (the supervised fit of the
 engine, :meth:`greenloc.hmm.GaussianHMM.fit`). A recording without labels is
 fitted from the oracles' evidence by EM over the windows some oracle speaks
-about, with the E-step of the update methods (:mod:`greenloc.reestimate.adaptive`):
+about, with the engine's E-step and M-step (:mod:`greenloc.hmm.em`), as the update methods:
 the posterior of the recording under the current model with the hard oracles
 pinning their windows and the weak sensors' log-likelihoods fused; windows no
 oracle speaks about are left out. The EM starts from the house-wide prior (every
@@ -38,12 +38,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
-from greenloc.hmm.stats import (
-    GaussianStats,
-    hearing_probabilities,
-    shrunk_variances,
-    transition_counts,
+from greenloc.hmm.em import (
+    MIN_SAMPLES,
+    e_step,
+    fitted_gaussians,
+    start_probabilities,
+    transition_rows,
 )
+from greenloc.hmm.stats import SufficientStats, hearing_probabilities, one_hot
 from greenloc.observations import (
     NO_LABEL,
     fit_weak_table,
@@ -645,22 +647,14 @@ def _responsibilities(model: GaussianHMM, rec: _Recording, table: FloatArray | N
                       ) -> FloatArray:
     """The update methods' E-step on one recording: the posterior with the hard oracles
     pinned and the weak evidence fused (scaled by :data:`ORACLE_WEAK_WEIGHT`), zero
-    rows for windows no oracle speaks about."""
+    rows for windows no oracle speaks about (the engine's :func:`~greenloc.hmm.em.e_step`
+    on the fused evidence)."""
     fused = hard_evidence(rec.hard, model.n_states)
     use = rec.hard != NO_LABEL
     if table is not None:
         fused = fused + ORACLE_WEAK_WEIGHT * weak_evidence(rec.weak, table)
         use = use | (rec.weak != NO_LABEL)
-    if not use.any():
-        return np.zeros((rec.rss_dbm.shape[0], model.n_states))
-    return np.asarray(model.predict_proba(rec.rss_dbm, fused) * use[:, None], dtype=np.float64)
-
-
-def _one_hot(labels: IntArray, n_states: int) -> FloatArray:
-    out = np.zeros((labels.size, n_states))
-    ok = labels != NO_LABEL
-    out[np.flatnonzero(ok), labels[ok]] = 1.0
-    return out
+    return e_step(model, rec.rss_dbm, fused, use)
 
 
 def _weights(rec: _Recording, resp: FloatArray | None, covered: NDArray[np.bool_]
@@ -668,66 +662,52 @@ def _weights(rec: _Recording, resp: FloatArray | None, covered: NDArray[np.bool_
     """Per window and location, the weight the window gives the location: its label,
     or its responsibility restricted to the covered locations."""
     if resp is None:
-        return _one_hot(rec.labels, covered.size)
+        return one_hot(rec.labels, covered.size)
     return np.asarray(resp * covered[None, :], dtype=np.float64)
 
 
 def _m_step(recordings: Sequence[_Recording], resps: Sequence[FloatArray | None],
             covered: NDArray[np.bool_], prior: _HousePrior, n_states: int,
             cfg: FitSettings) -> tuple[GaussianHMM, str]:
-    """The model from the weighted windows: per (location, AP) the weighted Gaussian
-    where it holds at least the engine's ``min_samples`` readings, its variance shrunk
-    towards the AP's pooled within-location variance by ``cfg.std_prior`` readings
-    (:func:`~greenloc.hmm.stats.shrunk_variances`, as the fit from labels), else the
-    prior's; the hearing probabilities by the engine's rule; the transitions and the
-    start from the weighted moves."""
-    n_aps = recordings[0].rss_dbm.shape[1]
-    mass, total, total_sq = (np.zeros((n_states, n_aps)) for _ in range(3))
-    windows = np.zeros(n_states)
-    moves = np.zeros((n_states, n_states))
-    first = np.zeros(n_states)
+    """The engine's M-step on the weighted windows (:mod:`greenloc.hmm.em`): per
+    (location, AP) the weighted Gaussian where it holds at least the engine's
+    :data:`~greenloc.hmm.em.MIN_SAMPLES` readings, its variance shrunk towards the AP's
+    pooled within-location variance by ``cfg.std_prior`` readings (as the fit from
+    labels), else the prior's (:meth:`_HousePrior.fill`); the hearing probabilities by
+    the engine's rule; the transitions (:func:`_transitions`) and the start from the
+    weighted moves. The second value names the prior of the pairs without evidence."""
+    stats = SufficientStats.empty(n_states, recordings[0].rss_dbm.shape[1])
     for rec, resp in zip(recordings, resps, strict=True):
-        w = _weights(rec, resp, covered)
-        stats = GaussianStats.from_responsibilities(rec.rss_dbm, w)
-        mass += stats.mass
-        total += stats.total
-        total_sq += stats.total_sq
-        windows += stats.windows
-        if resp is None:
-            moves += transition_counts(rec.labels, n_states)
-        else:
-            moves += w[:-1].T @ w[1:]
-        on = np.flatnonzero(w.sum(axis=1) > 0)
-        if on.size:
-            first += w[on[0]]
-    stats = GaussianStats(mass, total, total_sq, windows)
-    ok = mass >= GaussianHMM().min_samples
-    mean, var = stats.moments()
-    var = shrunk_variances(var, mass, ok, cfg.std_prior)
-    prior_means, prior_stds, kind = prior.fill(mean, np.sqrt(var), ok, n_states)
-    means = np.where(ok, mean, prior_means)
-    stds = np.maximum(np.where(ok, np.sqrt(np.where(ok, var, 0.0)), prior_stds), cfg.min_std_db)
-    never = np.isnan(prior.mean_dbm)
-    means[:, never] = np.nan
-    stds[:, never] = cfg.min_std_db
-    hearing = hearing_probabilities(stats, cfg.hear_prior) if cfg.missing == "hear" else None
-    first += max(cfg.smoothing, 1e-12)
-    return _build(first / first.sum(), _transitions(moves, cfg.smoothing), means, stds,
-                  hearing, cfg), kind
+        stats = stats + SufficientStats.from_weights(rec.rss_dbm, _weights(rec, resp, covered))
+    kinds: list[str] = []
+
+    def fallback(mean: FloatArray, std: FloatArray, ok: NDArray[np.bool_]
+                 ) -> tuple[FloatArray, FloatArray]:
+        means, stds, kind = prior.fill(mean, std, ok, n_states)
+        kinds.append(kind)
+        return means, stds
+
+    means, stds = fitted_gaussians(stats.emissions, fallback, min_samples=MIN_SAMPLES,
+                                   std_prior=cfg.std_prior, min_std_db=cfg.min_std_db)
+    hearing = hearing_probabilities(stats.emissions, cfg.hear_prior) \
+        if cfg.missing == "hear" else None
+    return _build(start_probabilities(stats.first, cfg.smoothing),
+                  _transitions(stats.moves, cfg.smoothing), means, stds, hearing,
+                  cfg), kinds[0]
 
 
 def _transitions(moves: FloatArray, smoothing: float) -> FloatArray:
-    """Rows of (weighted) moves plus a prior row worth ``smoothing`` moves per location:
-    the house-wide share of staying put on the diagonal (Laplace-smoothed), the rest
-    spread evenly, so that a location with no evidence is as sticky as the house."""
+    """Rows of (weighted) moves plus a prior row worth ``smoothing`` moves per location
+    (the engine's :func:`~greenloc.hmm.em.transition_rows`): the house-wide share of
+    staying put on the diagonal (Laplace-smoothed), the rest spread evenly, so that a
+    location with no evidence is as sticky as the house."""
     n = moves.shape[0]
     if n == 1:
         return np.ones((1, 1))
     stay = (float(np.trace(moves)) + 1.0) / (float(moves.sum()) + 2.0)
     prior = np.full((n, n), (1.0 - stay) / (n - 1))
     np.fill_diagonal(prior, stay)
-    rows = moves + max(smoothing, 1e-6) * n * prior
-    return np.asarray(rows / rows.sum(axis=1, keepdims=True), dtype=np.float64)
+    return transition_rows(moves, max(smoothing, 1e-6) * n * prior)
 
 
 def _weak_table(recordings: Sequence[_Recording], resps: Sequence[FloatArray | None],
