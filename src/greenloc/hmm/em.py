@@ -102,7 +102,8 @@ def fitted_gaussians(stats: GaussianStats, fallback: Fallback, *, min_samples: i
 
 def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
                     blend: FloatArray | None = None,
-                    zeros_of: FloatArray | None = None) -> FloatArray:
+                    zeros_of: FloatArray | None = None,
+                    otherwise: FloatArray | None = None) -> FloatArray:
     """Row-stochastic transitions (N, N) from weighted ``moves`` and a ``prior``.
 
     Without ``blend``, ``prior`` is pseudo-moves (a Dirichlet prior, (N, N) or one
@@ -111,7 +112,7 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
     of ``blend[i]``: with ``prior = (1 - blend) T`` that is the paper's blend of the
     row ``T_i`` with the moves' shares. ``zeros_of`` (N, N): the moves where it is
     zero are dropped (an impossible move stays impossible). A row with nothing,
-    neither moves nor prior, stays put.
+    neither moves nor prior, is ``otherwise``'s (N, N) row, or stays put.
     """
     counts = moves if zeros_of is None else np.where(zeros_of == 0.0, 0.0, moves)
     if blend is None:
@@ -123,7 +124,7 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
         rows = prior + shares
     rows = np.array(rows, dtype=np.float64)
     empty = rows.sum(axis=1) == 0
-    rows[empty] = np.eye(rows.shape[0])[empty]
+    rows[empty] = (np.eye(rows.shape[0]) if otherwise is None else otherwise)[empty]
     return np.asarray(rows / rows.sum(axis=1, keepdims=True), dtype=np.float64)
 
 

@@ -85,10 +85,17 @@ from numpy.typing import NDArray
 from greenloc.errors import GreenlocError
 from greenloc.geometry import NO_LABEL
 from greenloc.hmm import GaussianHMM
-from greenloc.hmm.stats import GaussianStats, clip_hearing, house_rate, listening_aps
+from greenloc.hmm.em import e_step, transition_rows
+from greenloc.hmm.stats import (
+    GaussianStats,
+    beta_rates,
+    clip_hearing,
+    house_rate,
+    listening_aps,
+    transition_counts,
+)
 from greenloc.observations import hard_evidence
 from greenloc.reestimate.evidence import PlayEvidence
-from greenloc.reestimate.update import transition_counts
 
 FloatArray = NDArray[np.float64]
 
@@ -506,15 +513,15 @@ def _weak_windows(evidence: PlayEvidence) -> NDArray[np.bool_]:
 def _responsibilities(model: GaussianHMM, evidence: PlayEvidence,
                       weak_weight: float) -> FloatArray:
     """Posterior of the play with the cameras pinned and the weak evidence fused; zero
-    rows for windows that no sensor speaks about (and for weak windows at weight 0)."""
+    rows for windows that no sensor speaks about (and for weak windows at weight 0): the
+    engine's :func:`~greenloc.hmm.em.e_step` on the fused evidence."""
     hard = evidence.oracle_states != NO_LABEL
     fused = hard_evidence(evidence.oracle_states, model.n_states)
     use = hard.copy()
     if evidence.weak_loglik is not None and weak_weight > 0:
         fused = fused + weak_weight * np.asarray(evidence.weak_loglik, dtype=np.float64)
         use |= _weak_windows(evidence)
-    resp = model.predict_proba(evidence.rss_dbm, fused)
-    return np.asarray(resp * use[:, None], dtype=np.float64)
+    return e_step(model, evidence.rss_dbm, fused, use)
 
 
 def _play_stats(x: FloatArray, resp: FloatArray, cap: float,
@@ -543,7 +550,7 @@ def _map_hearing(reference: FloatArray, heard: FloatArray, listened: FloatArray,
     if new_aps.any():
         reference = reference.copy()
         reference[:, new_aps] = house_rate(heard[:, new_aps], listened[:, new_aps])
-    p = (heard + prior * reference) / (listened + prior)
+    p = beta_rates(heard, listened, reference, prior)
     return clip_hearing(np.where(listened > 0, p, reference))
 
 
@@ -561,12 +568,10 @@ def _new_ap(mass: FloatArray, total: FloatArray, total_sq: FloatArray, prior: fl
 
 
 def _blend_rows(reference: FloatArray, moves: FloatArray, prior: float) -> FloatArray:
-    counts = np.where(reference == 0.0, 0.0, moves)  # impossible moves stay impossible
-    n = counts.sum(axis=1, keepdims=True)
-    seen = n[:, 0] > 0
-    out = reference.copy()
-    out[seen] = (prior * reference[seen] + counts[seen]) / (prior + n[seen])
-    return np.asarray(out / out.sum(axis=1, keepdims=True), dtype=np.float64)
+    """MAP transitions: each reference row worth ``prior`` moves (Dirichlet
+    pseudo-moves, :func:`~greenloc.hmm.em.transition_rows`); impossible moves stay
+    impossible; a row without moves at ``prior = 0`` keeps the reference's."""
+    return transition_rows(moves, prior * reference, zeros_of=reference, otherwise=reference)
 
 
 def _camera_score(model: GaussianHMM, evidence: PlayEvidence) -> float:
