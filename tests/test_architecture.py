@@ -160,6 +160,14 @@ def test_live_computes_no_emission_and_runs_no_experiment() -> None:
             assert maths not in text, (source, maths)
 
 
+def test_the_environment_takes_its_source_and_the_registration_its_default() -> None:
+    """SensingEnv takes any play source as an argument; only the registration (the default
+    of ``gym.make``) knows the simulator."""
+    for source in (ROOT / "envs").rglob("*.py"):
+        if source.name != "registration.py":
+            assert "sim" not in _greenloc_imports(source), source
+
+
 def test_drivers_share_one_algorithm1_step() -> None:
     """The environment and the live service both step through controller.sensing_step;
     neither rebuilds the reward or the agent."""

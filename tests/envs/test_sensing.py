@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import greenloc.envs  # noqa: F401  (registers the environment)
 from greenloc import GreenlocError
 from greenloc.controller import A1, A2, S1, S2, base_reward, boost
-from greenloc.envs import ENV_ID, SensingEnv
+from greenloc.envs import DEFAULT_PLAYS, ENV_ID, SensingEnv, simulated_sensing_env
 from greenloc.observations import NO_LABEL
 from greenloc.reestimate import PlayEvidence
 from tests.helpers_sensing import ScriptedSource, hand_worked_source, localiser, make_play
@@ -85,13 +85,14 @@ def test_play_budget_truncates_and_bad_input() -> None:
     with pytest.raises(GreenlocError, match="source has 5 plays"):
         SensingEnv(hand_worked_source(), localiser=localiser(), n_plays=6)
     with pytest.raises(GreenlocError, match="pass localiser="):
-        SensingEnv(hand_worked_source())
+        SensingEnv(hand_worked_source(), localiser=None)  # type: ignore[arg-type]
 
 
 @pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")  # on purpose
 def test_registered_env_passes_the_checker_with_its_wrappers() -> None:
     env = gym.make(ENV_ID, n_cells=10, n_aps=5, coverage=0.5, n_steps=20, seed=3)
-    assert env.spec is not None and env.spec.max_episode_steps == 100
+    assert env.spec is not None and env.spec.max_episode_steps is None  # no TimeLimit
+    assert env.unwrapped.n_plays == DEFAULT_PLAYS  # type: ignore[attr-defined]
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=1)
     assert obs == S1
@@ -106,7 +107,8 @@ def test_registered_env_passes_the_checker_with_its_wrappers() -> None:
 
 def test_simulated_env_is_deterministic() -> None:
     def run() -> list[list[int]]:
-        env = SensingEnv(n_cells=10, n_aps=5, coverage=1.0, n_steps=30, seed=7, n_plays=6)
+        env = simulated_sensing_env(n_cells=10, n_aps=5, coverage=1.0, n_steps=30, seed=7,
+                                    n_plays=6)
         env.reset()
         return [env.step(a)[4]["predicted_rss"].tolist() for a in (A1, A1, A2, A1, A2, A2)]
 
@@ -137,3 +139,11 @@ def test_a_plays_corrections_go_to_the_step_in_either_mode() -> None:
     np.testing.assert_array_equal(env.localiser.model.means_, expected.means_)
     np.testing.assert_array_equal(env.localiser.model.stds_, expected.stds_)
     assert not np.array_equal(expected.means_, twin.model.means_)
+
+
+def test_one_rule_ends_a_registered_episode() -> None:
+    """``n_plays`` alone ends an episode of ``gym.make``: 120 plays, not a TimeLimit's 100."""
+    env = gym.make(ENV_ID, n_cells=10, n_aps=5, coverage=0.5, n_steps=2, seed=3, n_plays=120)
+    env.reset(seed=0)
+    flags = [env.step(A2)[3] for _ in range(120)]
+    assert flags == [False] * 119 + [True]

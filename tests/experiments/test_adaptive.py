@@ -9,7 +9,7 @@ import pytest
 from greenloc import GreenlocError, run_adaptive
 from greenloc.agents import Greedy, SarsaAgent
 from greenloc.controller import Controller
-from greenloc.envs import SensingEnv
+from greenloc.envs import simulated_sensing_env
 from greenloc.experiments import run_episode
 from greenloc.experiments.adaptive import play_records
 from greenloc.experiments.config import ControllerConfig
@@ -78,7 +78,8 @@ def test_references_are_shared_across_coverages_and_agree_with_the_system() -> N
 
 def test_run_episode_drives_sarsa_like_algorithm1() -> None:
     """The loop updates Q(s_t, a_t) with r(s_t, a_t) + B_t and Q(s_{t+1}, a_{t+1})."""
-    env = SensingEnv(n_cells=10, n_aps=5, coverage=1.0, n_steps=30, seed=3, n_plays=15)
+    env = simulated_sensing_env(n_cells=10, n_aps=5, coverage=1.0, n_steps=30, seed=3,
+                                n_plays=15)
     agent = SarsaAgent(env.observation_space, env.action_space, policy=Greedy(), seed=0)
     records = run_episode(env, Controller(agent))
     assert len(records) == 15
@@ -102,9 +103,8 @@ def test_run_episode_drives_sarsa_like_algorithm1() -> None:
 def test_bad_arguments() -> None:
     with pytest.raises(GreenlocError, match="unknown policy"):
         run_adaptive(policy="random", n_cells=10, n_aps=5, n_plays=2)
-    source = make_source(n_cells=10, n_aps=5, seed=0)
-    with pytest.raises(GreenlocError, match="only apply without a source"):
-        SensingEnv(source, n_cells=10)
+    with pytest.raises(GreenlocError, match="coverage"):
+        simulated_sensing_env(n_cells=10, n_aps=5, coverage=2.0)
     with pytest.raises(GreenlocError, match="seed"):
         run_adaptive(n_cells=10, n_aps=5, n_plays=2, seed=-1)
 

@@ -43,19 +43,18 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
 
     Parameters
     ----------
-    source : PlaySource, optional
-        Where plays come from (a simulated deployment or a recorded stream). Default:
-        a simulated deployment built from ``sim_options``.
-    localiser : AdaptiveLocaliser, optional
+    source : PlaySource
+        Where plays come from (a simulated deployment or a recorded stream).
+    localiser : AdaptiveLocaliser
         The localiser the controller drives; every ``reset`` starts from a copy of
-        it. Default (simulated source only): one starting from the simulated
-        deployment's Control model.
+        it.
     n_plays : int, optional
-        Play budget of an episode; default ``source.n_plays``, else 100. The
-        episode is truncated when the budget or a finite stream runs out.
-    **sim_options
-        Keyword arguments of :func:`greenloc.sim.make_source` when ``source`` is
-        None (``n_cells``, ``n_aps``, ``coverage``, ``n_steps``, ``seed``).
+        Play budget of an episode; default ``source.n_plays``, else
+        :data:`DEFAULT_PLAYS`. The episode is truncated when the budget or a finite
+        stream runs out: the one rule that ends an episode.
+
+    ``gym.make("greenloc/Sensing-v0", ...)`` builds one over a simulated deployment
+    (:func:`greenloc.envs.registration.simulated_sensing_env`).
 
     The ``info`` of each step describes the play: ``play``, ``mode``, ``action``,
     ``error_t``, ``boost``, ``reward``, ``oracles_on``, ``oracle_seconds``,
@@ -67,21 +66,11 @@ class SensingEnv(gym.Env[np.int64, np.int64]):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}  # type: ignore[misc]
 
-    def __init__(self, source: PlaySource | None = None, *,
-                 localiser: AdaptiveLocaliser | None = None, n_plays: int | None = None,
-                 **sim_options: Any) -> None:
-        if source is None:
-            from greenloc.sim import make_source
-
-            sim = make_source(**sim_options)
-            source = sim
-            if localiser is None:
-                localiser = AdaptiveLocaliser(sim.deployment.control, sim.state_coords_m)
-        elif sim_options:
-            raise GreenlocError(
-                f"simulation options {sorted(sim_options)} only apply without a source")
-        if localiser is None:
-            raise GreenlocError("pass localiser= (the model to start from) with a source")
+    def __init__(self, source: PlaySource, *, localiser: AdaptiveLocaliser,
+                 n_plays: int | None = None) -> None:
+        if not isinstance(localiser, AdaptiveLocaliser):
+            raise GreenlocError("pass localiser= (an AdaptiveLocaliser: the model to start "
+                                f"from), got {type(localiser).__name__}")
         limit = n_plays if n_plays is not None else (source.n_plays or DEFAULT_PLAYS)
         if limit < 1:
             raise GreenlocError(f"n_plays must be >= 1, got {limit!r}")
