@@ -22,26 +22,27 @@ def check_params(startprob: NDArray[np.float64], transmat: NDArray[np.float64],
         raise GreenlocError(f"means_ must be ({n}, n_aps), got {means.shape}")
     if stds.shape != means.shape:
         raise GreenlocError(f"stds_ must have the shape of means_ {means.shape}, got {stds.shape}")
+    # (a NaN fails every comparison below, so min/max catch it with the bounds)
     for name, p in (("startprob_", startprob), ("transmat_", transmat)):
-        if not np.all(np.isfinite(p)) or (p < 0).any():
+        if not (p.min() >= 0.0 and p.max() < np.inf):
             raise GreenlocError(f"{name} must hold finite non-negative probabilities")
     if abs(startprob.sum() - 1.0) > _ROW_TOL:
         raise GreenlocError(f"startprob_ must sum to 1, sums to {startprob.sum():.12g}")
     row_err = np.abs(transmat.sum(axis=1) - 1.0)
-    if (row_err > _ROW_TOL).any():
+    if row_err.max() > _ROW_TOL:
         bad = int(np.argmax(row_err))
         raise GreenlocError(
             f"transmat_ rows must sum to 1; row {bad} sums to {transmat[bad].sum():.12g}")
     if np.isinf(means).any():
         raise GreenlocError("means_ must be finite (NaN marks an AP left out everywhere)")
-    nan_cols = np.isnan(means)
-    partial = nan_cols.any(axis=0) & ~nan_cols.all(axis=0)
+    nan = np.isnan(means)
+    partial = nan != nan[0]  # a column NaN in some states and not in the first, or back
     if partial.any():
-        k = int(np.flatnonzero(partial)[0])
+        k = int(np.flatnonzero(partial.any(axis=0))[0])
         raise GreenlocError(
             f"means_ column {k} is NaN for some states only; an AP must be modelled in every "
             "state or in none (give the others a house-wide default)")
-    if not np.all(np.isfinite(stds)) or (stds <= 0).any():
+    if not (stds.min() > 0.0 and stds.max() < np.inf):
         raise GreenlocError("stds_ must be finite and positive")
 
 
@@ -52,7 +53,7 @@ def check_hearprob(hearprob: NDArray[np.float64], means: NDArray[np.float64]) ->
         raise GreenlocError(
             f"hearprob_ must have the shape of means_ {means.shape}, got {hearprob.shape}")
     used = hearprob[:, ~np.isnan(means[0])] if means.shape[0] else hearprob
-    if not np.all((used > 0.0) & (used < 1.0)):
+    if used.size and not (used.min() > 0.0 and used.max() < 1.0):  # NaN fails both
         raise GreenlocError("hearprob_ must hold probabilities strictly between 0 and 1 "
                             "(a reading heard or missed must not rule a state out)")
 
