@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from greenloc.experiments.config import ValidationConfig
-from greenloc.experiments.evaluation import room_accuracy
+from greenloc.experiments.evaluation import room_accuracies
 from greenloc.experiments.peers import MISSING_DBM, NearestReceiver, features, fit_peers
 from greenloc.experiments.validation import (
     LEAVE_ONE_OUT,
@@ -28,8 +30,23 @@ NAN = float("nan")
 
 def test_room_accuracy_counts_labelled_windows_only() -> None:
     truth = np.array([0, 1, NO_LABEL, 2])
-    assert room_accuracy(np.array([0, 2, 1, 2]), truth) == pytest.approx(2 / 3)
-    assert np.isnan(room_accuracy(np.array([0]), np.array([NO_LABEL])))
+    shares = room_accuracies([np.array([0, 2, 1, 2]), np.array([0])],
+                             [truth, np.array([NO_LABEL])])
+    assert shares[0] == 2 / 3
+    assert np.isnan(shares[1])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.integers(1, 40), min_size=1, max_size=6), st.integers(0, 2**32 - 1))
+def test_room_accuracies_are_each_plays_share(lengths: list[int], seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    truth = [rng.integers(NO_LABEL, 4, n) for n in lengths]
+    predicted = [rng.integers(0, 4, n) for n in lengths]
+    for share, p, t in zip(room_accuracies(predicted, truth), predicted, truth, strict=True):
+        labelled = t != NO_LABEL
+        n = int(labelled.sum())
+        expected = (p[labelled] == t[labelled]).sum() / n if n else np.nan
+        np.testing.assert_array_equal(share, expected)  # bit for bit, NaN alike
 
 
 def test_features_put_a_missing_reading_at_minus_110() -> None:
@@ -97,7 +114,7 @@ def test_control_accuracy_is_that_of_the_model_decoded_by_hand(data: ValidationD
     play = setup.stream.play(1)
     pred = loc.localise(play.rss_dbm)[0]
     row = rec[rec["play"] == 1].iloc[0]
-    assert row["acc_control"] == pytest.approx(room_accuracy(pred, play.true_states))
+    assert row["acc_control"] == pytest.approx(room_accuracies([pred], [play.true_states])[0])
     assert row["err_control_m"] == pytest.approx(
         mean_distance_m(distance_matrix_m(data.coords_m), pred, play.true_states))
 

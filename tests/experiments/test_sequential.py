@@ -11,9 +11,9 @@ import pytest
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.evaluation import (
-    accuracy_by_kind,
-    labelled_by_kind,
-    room_accuracy,
+    accuracies_by_kind,
+    labelled_by_kinds,
+    room_accuracies,
     room_kinds,
 )
 from greenloc.experiments.validation import (
@@ -67,13 +67,15 @@ def test_room_kinds_and_accuracy_by_kind() -> None:
         room_kinds(["a"], ["z"], [])
     truth = np.array([0, 0, 1, 2, 3, NO_LABEL])
     pred = np.array([0, 1, 1, 1, 3, 0])
-    acc = accuracy_by_kind(pred, truth, kinds, "acc_x")
+    # two plays: the example, and the same play with no label at all
+    by_kind = accuracies_by_kind([pred, pred], [truth, np.full(6, NO_LABEL)], kinds, "acc_x")
+    acc = {key: float(values[0]) for key, values in by_kind.items()}
     assert acc == {"acc_x_camera": 0.5, "acc_x_weak": 0.5, "acc_x_uncovered": 1.0}
-    counts = labelled_by_kind(truth, kinds)
+    assert all(np.isnan(values[1]) for values in by_kind.values())
+    counts = {key: int(v[0]) for key, v in labelled_by_kinds([truth], kinds).items()}
     assert counts == {"n_labelled_camera": 2, "n_labelled_weak": 2, "n_labelled_uncovered": 1}
     weighted = sum(acc[f"acc_x_{k}"] * counts[f"n_labelled_{k}"] for k in ROOM_KINDS)
-    assert weighted / sum(counts.values()) == pytest.approx(room_accuracy(pred, truth))
-    assert np.isnan(accuracy_by_kind(pred, np.full(6, NO_LABEL), kinds, "a")["a_camera"])
+    assert weighted / sum(counts.values()) == pytest.approx(room_accuracies([pred], [truth])[0])
 
 
 def test_runs_must_be_a_multiple_of_the_recordings(data: ValidationData) -> None:

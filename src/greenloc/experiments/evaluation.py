@@ -47,12 +47,33 @@ def peer_columns(name: str) -> tuple[str, str]:
     return f"err_{name}_m", f"acc_{name}"
 
 
-def room_accuracy(predicted: NDArray[np.int64], truth: NDArray[np.int64]) -> float:
-    """Share of the labelled steps (``truth != NO_LABEL``) whose location is right; NaN
-    when no step is labelled."""
-    labelled = truth != NO_LABEL
-    n = int(labelled.sum())
-    return math.nan if n == 0 else float((predicted[labelled] == truth[labelled]).sum() / n)
+def room_accuracies(predicted: Sequence[NDArray[np.int64]],
+                    truth: Sequence[NDArray[np.int64]]) -> FloatArray:
+    """Per play ``(predicted[i], truth[i])``, the share of its labelled steps
+    (``truth != NO_LABEL``) whose location is right; NaN where none is labelled."""
+    play, p, t = _steps(predicted, truth)
+    labelled = t != NO_LABEL
+    return _shares(play, (p == t) & labelled, labelled, len(truth))
+
+
+def _steps(predicted: Sequence[NDArray[np.int64]], truth: Sequence[NDArray[np.int64]]
+           ) -> tuple[NDArray[np.intp], NDArray[np.int64], NDArray[np.int64]]:
+    """The plays' steps end to end: each step's play, prediction and truth."""
+    lengths = [len(t) for t in truth]
+    play = np.repeat(np.arange(len(truth)), lengths)
+    if not truth:
+        return play, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return play, np.concatenate(predicted), np.concatenate(truth)
+
+
+def _shares(play: NDArray[np.intp], hits: NDArray[np.bool_], counted: NDArray[np.bool_],
+            n_plays: int) -> FloatArray:
+    """Per play, the ``hits`` among the ``counted`` steps as a share (NaN without one)."""
+    right = np.bincount(play[hits], minlength=n_plays)
+    n = np.bincount(play[counted], minlength=n_plays)
+    out = np.full(n_plays, math.nan)
+    np.divide(right, n, out=out, where=n > 0)
+    return out
 
 
 def room_kinds(locations: Sequence[str], hard_rooms: Sequence[str],
@@ -67,21 +88,28 @@ def room_kinds(locations: Sequence[str], hard_rooms: Sequence[str],
                     dtype=np.int64)
 
 
-def accuracy_by_kind(predicted: NDArray[np.int64], truth: NDArray[np.int64],
-                     kinds: NDArray[np.int64], column: str) -> dict[str, float]:
-    """``column``'s room accuracy on the steps whose true room is of each kind
-    (``<column>_<kind>``, NaN without such a step)."""
-    kind_of_step = np.where(truth != NO_LABEL, kinds[np.maximum(truth, 0)], -1)
-    return {f"{column}_{kind}": room_accuracy(predicted, np.where(kind_of_step == k, truth,
-                                                                  NO_LABEL))
+def accuracies_by_kind(predicted: Sequence[NDArray[np.int64]],
+                       truth: Sequence[NDArray[np.int64]], kinds: NDArray[np.int64],
+                       column: str) -> dict[str, FloatArray]:
+    """Per play, ``column``'s room accuracy on the steps whose true room is of each kind
+    (``<column>_<kind>``, one array each; NaN for a play without such a step)."""
+    play, p, t = _steps(predicted, truth)
+    kind_of_step = np.where(t != NO_LABEL, kinds[np.maximum(t, 0)], -1)
+    return {f"{column}_{kind}": _shares(play, (p == t) & (kind_of_step == k),
+                                        kind_of_step == k, len(truth))
             for k, kind in enumerate(ROOM_KINDS)}
 
 
-def labelled_by_kind(truth: NDArray[np.int64], kinds: NDArray[np.int64]) -> dict[str, int]:
-    """Labelled steps whose true room is of each kind (``n_labelled_<kind>``)."""
-    labelled = truth[truth != NO_LABEL]
-    counts = np.bincount(kinds[labelled], minlength=len(ROOM_KINDS))
-    return {f"n_labelled_{kind}": int(counts[k]) for k, kind in enumerate(ROOM_KINDS)}
+def labelled_by_kinds(truth: Sequence[NDArray[np.int64]], kinds: NDArray[np.int64]
+                      ) -> dict[str, NDArray[np.int64]]:
+    """Per play, its labelled steps whose true room is of each kind (``n_labelled_<kind>``,
+    one array each)."""
+    play, _, t = _steps(truth, truth)
+    labelled = t != NO_LABEL
+    kind_of_step = kinds[t[labelled]]
+    return {f"n_labelled_{kind}": np.bincount(play[labelled][kind_of_step == k],
+                                              minlength=len(truth)).astype(np.int64)
+            for k, kind in enumerate(ROOM_KINDS)}
 
 
 EnergyOfRun = Callable[[Sequence[Mapping[str, Any]]], Mapping[str, FloatArray]]
@@ -157,15 +185,10 @@ class ReferenceErrors:
             distances = next(iter(refs.values())).distances_m
             errors[column] = mean_distances_m(distances, predicted, truths)
             if accuracy:
-                errors[ACCURACY_COLUMNS[name]] = np.array([
-                    room_accuracy(pred, p.true_states)
-                    for pred, p in zip(predicted, plays, strict=True)])
+                errors[ACCURACY_COLUMNS[name]] = room_accuracies(predicted, truths)
             if accuracy and room_kinds is not None and name == "control":
-                by_kind = [{**labelled_by_kind(p.true_states, room_kinds),
-                            **accuracy_by_kind(pred, p.true_states, room_kinds, "acc_control")}
-                           for pred, p in zip(predicted, plays, strict=True)]
-                errors.update({key: np.array([row[key] for row in by_kind])
-                               for key in by_kind[0]})
+                errors.update(labelled_by_kinds(truths, room_kinds))
+                errors.update(accuracies_by_kind(predicted, truths, room_kinds, "acc_control"))
         if peers:
             distances = distance_matrix_m(source.state_coords_m)
             # a peer classifies each window on its own: all the plays' windows in one call
@@ -175,8 +198,7 @@ class ReferenceErrors:
                 err_col, acc_col = peer_columns(name)
                 predicted = np.split(np.asarray(predict(windows), dtype=np.int64), ends)
                 errors[err_col] = mean_distances_m(distances, predicted, truths)
-                errors[acc_col] = np.array([room_accuracy(pred, p.true_states)
-                                            for pred, p in zip(predicted, plays, strict=True)])
+                errors[acc_col] = room_accuracies(predicted, truths)
         return cls(errors, accuracy, room_kinds if accuracy else None)
 
     @property
@@ -222,21 +244,20 @@ def score_episode(infos: Sequence[Mapping[str, Any]], source: PlaySource,
     """
     energy_columns = dict(energy(infos)) if energy is not None else {}
     truths = [source.play(int(info["play"])).true_states for info in infos]
-    errors = {column: mean_distances_m(distances_m, [info[key] for info in infos], truths)
+    scores = {column: mean_distances_m(distances_m, [info[key] for info in infos], truths)
               for column, key in (("err_reinforced_m", "predicted"),
                                   ("err_reinforced_rss_m", "predicted_rss"))}
+    if references is not None and references.accuracy:
+        for column in SYSTEM_ACCURACY:
+            predicted = [np.asarray(info[_PREDICTION[column]]) for info in infos]
+            scores[column] = room_accuracies(predicted, truths)
+            if references.room_kinds is not None:
+                scores.update(accuracies_by_kind(predicted, truths, references.room_kinds,
+                                                 column))
     rows = []
-    for k, (info, truth) in enumerate(zip(infos, truths, strict=True)):
+    for k, info in enumerate(infos):
         row: dict[str, Any] = {c.name: info[c.name] for c in PLAY_COLUMNS if c.name in info}
-        row["err_reinforced_m"] = float(errors["err_reinforced_m"][k])
-        row["err_reinforced_rss_m"] = float(errors["err_reinforced_rss_m"][k])
-        if references is not None and references.accuracy:
-            for column in SYSTEM_ACCURACY:
-                predicted = np.asarray(info[_PREDICTION[column]])
-                row[column] = room_accuracy(predicted, truth)
-                if references.room_kinds is not None:
-                    row.update(accuracy_by_kind(predicted, truth, references.room_kinds,
-                                                column))
+        row.update({column: float(values[k]) for column, values in scores.items()})
         if references is not None:
             row.update(references.of_play(int(info["play"])))
         else:
