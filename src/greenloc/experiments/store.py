@@ -243,7 +243,9 @@ class ResultStore:
         if not frames:
             raise GreenlocError(f"{self.root}: no finished task to gather")
         records = pd.concat(frames, ignore_index=True)
-        return records.sort_values(sort_by, kind="stable").reset_index(drop=True)
+        frames.clear()  # the parts' frames go before the sort copies the whole
+        records.sort_values(sort_by, kind="stable", ignore_index=True, inplace=True)
+        return records
 
     def write_records(self, records: pd.DataFrame, name: str = "records.parquet") -> Path:
         """Write the gathered records atomically."""
