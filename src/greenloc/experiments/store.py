@@ -244,8 +244,7 @@ class ResultStore:
             raise GreenlocError(f"{self.root}: no finished task to gather")
         records = pd.concat(frames, ignore_index=True)
         frames.clear()  # the parts' frames go before the sort copies the whole
-        records.sort_values(sort_by, kind="stable", ignore_index=True, inplace=True)
-        return records
+        return records.sort_values(sort_by, kind="stable", ignore_index=True)
 
     def write_records(self, records: pd.DataFrame, name: str = "records.parquet") -> Path:
         """Write the gathered records atomically."""
