@@ -8,7 +8,9 @@ records. With ``--against REF`` (a git commit, tag or branch of this repository)
 sweep of that build (its ``src/``, taken with ``git archive``) runs too, alternated
 with this tree's ``--rounds`` times, and the script prints both, their ratio and
 whether the records are identical (the same hash). ``--cold`` gives every run an
-empty numba cache (``NUMBA_CACHE_DIR``), as a fresh clone has.
+empty numba cache (``NUMBA_CACHE_DIR``), as a fresh clone has. Memory is the largest
+total resident memory of the sweep's processes at one time (sampled from ``/proc``),
+beside each process's own peak.
 
 Targets: the sweep under 60 s on 2 cores, cold cache included; memory under 1 GB.
 
@@ -27,6 +29,7 @@ import subprocess
 import sys
 import tarfile
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -39,6 +42,54 @@ def _max_rss_mb(who: int) -> float:
     return resource.getrusage(who).ru_maxrss / 1024.0  # Linux reports KiB
 
 
+class _TreeMemory:
+    """The largest total resident memory of this process and its descendants (the
+    workers), sampled from ``/proc`` every ``every_s`` seconds in a thread."""
+
+    def __init__(self, every_s: float = 0.2) -> None:
+        self.peak_mb = 0.0
+        self._every_s = every_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+
+    def __enter__(self) -> _TreeMemory:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _sample(self) -> None:
+        page_mb = os.sysconf("SC_PAGE_SIZE") / 2**20
+        while not self._stop.wait(self._every_s):
+            total = sum(_resident_pages(pid) for pid in _tree(os.getpid())) * page_mb
+            self.peak_mb = max(self.peak_mb, total)
+
+
+def _tree(root: int) -> list[int]:
+    """``root`` and every process below it."""
+    parent: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # the process ended
+        parent[int(stat.parent.name)] = int(fields[1])
+    found, frontier = [root], [root]
+    while frontier:
+        frontier = [pid for pid, ppid in parent.items() if ppid in frontier]
+        found += frontier
+    return found
+
+
+def _resident_pages(pid: int) -> int:
+    try:
+        return int(Path(f"/proc/{pid}/statm").read_text().split()[1])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
 def _child(layouts: int, plays: int, workers: int | None, out: Path) -> None:
     """One sweep in this process (the build on ``sys.path``); one JSON line out."""
     import pandas as pd
@@ -48,16 +99,18 @@ def _child(layouts: int, plays: int, workers: int | None, out: Path) -> None:
     from greenloc.experiments.simulation import run_simulation
 
     n_workers = workers or default_workers()
-    start = time.perf_counter()
-    records = run_simulation(SimulationConfig(layouts=layouts, plays=plays), out,
-                             workers=n_workers, progress=False)
-    wall_s = time.perf_counter() - start
+    with _TreeMemory() as memory:
+        start = time.perf_counter()
+        records = run_simulation(SimulationConfig(layouts=layouts, plays=plays), out,
+                                 workers=n_workers, progress=False)
+        wall_s = time.perf_counter() - start
     digest = hashlib.sha256(
         pd.util.hash_pandas_object(records, index=True).to_numpy().tobytes()).hexdigest()
     print(json.dumps({"wall_s": wall_s, "plays": len(records), "workers": n_workers,
                       "hash": digest[:16],
                       "main_mb": _max_rss_mb(resource.RUSAGE_SELF),
-                      "worker_mb": _max_rss_mb(resource.RUSAGE_CHILDREN)}))
+                      "worker_mb": _max_rss_mb(resource.RUSAGE_CHILDREN),
+                      "peak_mb": memory.peak_mb}))
 
 
 def _previous_build(ref: str, into: Path) -> Path:
@@ -93,10 +146,9 @@ def _run(src: Path, layouts: int, workers: int | None, tmp: Path, cold: bool,
 
 
 def _line(name: str, r: dict[str, float]) -> str:
-    memory_mb = r["main_mb"] + r["workers"] * r["worker_mb"]
     return (f"{name:<9} {r['wall_s']:7.1f} s ({r['process_s']:.1f} s with start-up), "
-            f"{r['plays'] / r['wall_s']:6.0f} plays/s, memory {memory_mb:5.0f} MB "
-            f"(main {r['main_mb']:.0f} + {r['workers']:.0f} x {r['worker_mb']:.0f}), "
+            f"{r['plays'] / r['wall_s']:6.0f} plays/s, memory {r['peak_mb']:5.0f} MB at once "
+            f"(peaks: main {r['main_mb']:.0f}, largest worker {r['worker_mb']:.0f}), "
             f"records {r['hash']}")
 
 
@@ -137,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
           f"best of {args.rounds} round(s)")
     for name, result in best.items():
         print(_line(name, result))
-    memory_mb = this["main_mb"] + this["workers"] * this["worker_mb"]
+    memory_mb = this["peak_mb"]
     verdict = ("PASS" if this["wall_s"] < TARGET_S else "FAIL") if args.layouts == 20 else \
         "not judged: a part of the grid"
     print(f"this build: {this['wall_s']:.1f} s (target < {TARGET_S:.0f} s for the full grid: "

@@ -65,7 +65,7 @@ def mean_distances_m(distances_m: FloatArray, predicted: Sequence[NDArray[np.int
         out[full] = distances_m[pred[full], ref[full]].sum(axis=1) / ref.shape[1]
     else:
         full = np.zeros(len(predicted), dtype=bool)
-    for i in np.flatnonzero(~full):
+    for i in np.flatnonzero(~full).tolist():
         out[i] = mean_distance_m(distances_m, predicted[i], reference[i])
     return out
 

@@ -187,7 +187,8 @@ class ReferenceErrors:
             if accuracy:
                 errors[ACCURACY_COLUMNS[name]] = room_accuracies(predicted, truths)
             if accuracy and room_kinds is not None and name == "control":
-                errors.update(labelled_by_kinds(truths, room_kinds))
+                errors.update({key: counts.astype(np.float64)  # as floats, as every column
+                               for key, counts in labelled_by_kinds(truths, room_kinds).items()})
                 errors.update(accuracies_by_kind(predicted, truths, room_kinds, "acc_control"))
         if peers:
             distances = distance_matrix_m(source.state_coords_m)
