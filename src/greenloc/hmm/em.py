@@ -10,6 +10,7 @@ parameter is shrunk towards:
 
 * :func:`e_step`: the posterior weights of a sequence under a model, given
   evidence (the oracles' log-likelihoods), zero where no oracle speaks.
+* :func:`blend`: a parameter's prior and the data's estimate, weighed by a share.
 * :func:`gaussian_update`: per (state, AP), the prior Gaussian and the data's
   (weighted moments) blended by a weight in [0, 1], by moment matching (the
   conjugate update): weight 1 is the data's maximum-likelihood Gaussian, 0 the
@@ -63,6 +64,14 @@ def e_step(model: GaussianHMM, rss_dbm: FloatArray, evidence: FloatArray | None,
                       dtype=np.float64)
 
 
+def blend(prior: FloatArray, data: FloatArray, weight: FloatArray) -> FloatArray:
+    """``(1 - w) prior + w data`` where the weight ``w`` is positive, the prior where it
+    is 0 (whatever the data: NaN where there is none): a parameter's conjugate update
+    with the data worth the share ``w`` (a Gaussian's mean, a hearing rate)."""
+    return np.asarray(np.where(weight > 0, (1 - weight) * prior + weight * data, prior),
+                      dtype=np.float64)
+
+
 def gaussian_update(mean: FloatArray, var: FloatArray, weight: FloatArray,
                     prior_mean: FloatArray, prior_var: FloatArray,
                     var_floor: float) -> tuple[FloatArray, FloatArray]:
@@ -76,9 +85,8 @@ def gaussian_update(mean: FloatArray, var: FloatArray, weight: FloatArray,
     standard deviation.
     """
     w = weight
-    blend = w > 0
-    new_mean = np.where(blend, (1 - w) * prior_mean + w * mean, prior_mean)
-    new_var = np.where(blend, (1 - w) * prior_var + w * var
+    new_mean = blend(prior_mean, mean, w)
+    new_var = np.where(w > 0, (1 - w) * prior_var + w * var
                        + w * (1 - w) * (prior_mean - mean) ** 2, prior_var)
     stds = np.where(np.isnan(new_mean), np.sqrt(prior_var),
                     np.sqrt(np.maximum(new_var, var_floor)))

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
+from greenloc.hmm.em import e_step
 from greenloc.observations import hard_evidence
 from greenloc.reestimate.evidence import PlayEvidence
 from greenloc.reestimate.update import ReestimationConfig, weighted_update
@@ -58,7 +59,7 @@ class PaperUpdate:
         fused = hard_evidence(evidence.oracle_states, model.n_states)
         if evidence.weak_loglik is not None:
             fused = fused + evidence.weak_loglik
-        resp = model.predict_proba(evidence.rss_dbm, fused)
+        resp = e_step(model, evidence.rss_dbm, fused)
         return weighted_update(model, evidence.rss_dbm, responsibilities=resp,
                                transition_labels=evidence.oracle_states, config=self.config)
 

@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
-from greenloc.hmm.em import gaussian_update, transition_rows
+from greenloc.hmm.em import blend, gaussian_update, transition_rows
 from greenloc.hmm.stats import (
     GaussianStats,
     clip_hearing,
@@ -194,7 +194,7 @@ def _blend_hearing(hearprob: FloatArray, stats: GaussianStats, listening: NDArra
     kappa = cfg.hear_pseudocounts
     w = cfg.weight * listened / (listened + kappa) if kappa > 0 else \
         np.full_like(listened, cfg.weight)
-    return clip_hearing(np.where(update, (1 - w) * hearprob + w * rate, hearprob))
+    return clip_hearing(blend(hearprob, rate, np.where(update, w, 0.0)))
 
 
 def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray,
