@@ -13,9 +13,10 @@
   probabilities' M-step); :func:`hearing_probabilities`, the fit's.
 * :func:`transition_counts`: counts of moves between consecutive labelled steps;
   :func:`one_hot`: hard labels as weights.
-* :class:`SufficientStats`: what the M-step (:mod:`greenloc.hmm.mstep`) reads, the
-  weighted state occupancy and emission moments (a :class:`GaussianStats`), the
-  moves, the first steps and, optionally, the hearing counts (the windows listened).
+* :class:`SufficientStats`: what the M-step (:mod:`greenloc.hmm.em`) reads, the
+  weighted state occupancy, emission moments and heard windows (a
+  :class:`GaussianStats`, whose :meth:`~GaussianStats.listened` gives the hearing
+  counts' other half), the moves and the first steps.
 * :func:`sample_gaussians`: the Gaussian of a complete calibration sample (every
   reading present), with the unbiased variance.
 """
@@ -232,15 +233,11 @@ class SufficientStats:
         Weighted moves ``i -> j`` between consecutive steps.
     first : ndarray (N,)
         Weight of each state at the first weighted step of each sequence.
-    listened : ndarray (N, M) or None
-        Per (state, AP), the weight of the windows in which the AP was listening
-        (:meth:`GaussianStats.listened`); None where the M-step does not use it.
     """
 
     emissions: GaussianStats
     moves: FloatArray
     first: FloatArray
-    listened: FloatArray | None = None
 
     @classmethod
     def empty(cls, n_states: int, n_aps: int) -> SufficientStats:
@@ -281,11 +278,9 @@ class SufficientStats:
 
     def __add__(self, other: SufficientStats) -> SufficientStats:
         a, b = self.emissions, other.emissions
-        listened = None if self.listened is None or other.listened is None else \
-            self.listened + other.listened
         return SufficientStats(GaussianStats(a.mass + b.mass, a.total + b.total,
                                              a.total_sq + b.total_sq, a.windows + b.windows),
-                               self.moves + other.moves, self.first + other.first, listened)
+                               self.moves + other.moves, self.first + other.first)
 
 
 def sample_gaussians(samples: FloatArray, min_std: float) -> tuple[FloatArray, FloatArray]:
