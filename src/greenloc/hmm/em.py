@@ -19,7 +19,7 @@ parameter is shrunk towards:
 * :func:`transition_rows`: rows of moves plus a prior's pseudo-moves (Dirichlet),
   normalised; or the paper's blend, each row's moves scaled to a share first.
 * :func:`start_probabilities`: the first steps plus a pseudo-count.
-* :func:`~greenloc.hmm.stats.beta_rates` (hearing probabilities) and the
+* :func:`~greenloc.hmm.stats.shrunk_mean` (hearing probabilities) and the
   statistics themselves, :class:`~greenloc.hmm.stats.SufficientStats`, are in
   :mod:`greenloc.hmm.stats`.
 """

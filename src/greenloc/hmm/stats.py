@@ -9,8 +9,9 @@
   learn the hearing probabilities from (:meth:`~GaussianStats.listened`).
 * :func:`shrunk_variances`: the per (state, AP) variances shrunk towards the AP's
   pooled within-state variance.
-* :func:`beta_rates`: hearing rates shrunk towards a prior rate (the hearing
-  probabilities' M-step); :func:`hearing_probabilities`, the fit's.
+* :func:`shrunk_mean`: a weighted mean shrunk towards a prior one worth some weight
+  (a hearing rate's Beta prior, a mean's pseudo-readings);
+  :func:`hearing_probabilities`, the fit's hearing rule.
 * :func:`transition_counts`: counts of moves between consecutive labelled steps;
   :func:`one_hot`: hard labels as weights.
 * :class:`SufficientStats`: what the M-step (:mod:`greenloc.hmm.em`) reads, the
@@ -168,18 +169,19 @@ def hearing_probabilities(stats: GaussianStats, prior: float) -> FloatArray:
     heard = stats.mass
     windows = stats.windows
     house = house_rate(heard, np.broadcast_to(windows[:, None], heard.shape))
-    p = beta_rates(heard, windows[:, None], house, prior)
+    p = shrunk_mean(heard, windows[:, None], house, prior)
     never = heard.sum(axis=0) == 0
     p[:, never] = house[never]
     return clip_hearing(p)
 
 
-def beta_rates(heard: FloatArray, listened: FloatArray, prior_rate: FloatArray,
-               prior_windows: float) -> FloatArray:
-    """Hearing rates with a Beta prior: ``(heard + kappa p0) / (listened + kappa)``, the
-    prior rate ``p0`` worth ``kappa = prior_windows`` windows (the hearing
-    probabilities' M-step, of the fit and of the adaptive update; not clipped)."""
-    return np.asarray((heard + prior_windows * prior_rate) / (listened + prior_windows),
+def shrunk_mean(total: FloatArray, weight: FloatArray, prior_mean: FloatArray | float,
+                prior_weight: float) -> FloatArray:
+    """``(total + kappa m0) / (weight + kappa)``: the mean of data of sum ``total`` and
+    weight ``weight`` with a prior mean ``m0`` worth ``kappa = prior_weight`` of it (the
+    conjugate MAP: a hearing rate's Beta prior, heard over listened windows, in the fit
+    and the adaptive update; a new AP's mean in the adaptive update)."""
+    return np.asarray((total + prior_weight * prior_mean) / (weight + prior_weight),
                       dtype=np.float64)
 
 

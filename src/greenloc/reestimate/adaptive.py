@@ -88,10 +88,10 @@ from greenloc.hmm import GaussianHMM
 from greenloc.hmm.em import e_step, transition_rows
 from greenloc.hmm.stats import (
     GaussianStats,
-    beta_rates,
     clip_hearing,
     house_rate,
     listening_aps,
+    shrunk_mean,
     transition_counts,
 )
 from greenloc.observations import hard_evidence
@@ -550,7 +550,7 @@ def _map_hearing(reference: FloatArray, heard: FloatArray, listened: FloatArray,
     if new_aps.any():
         reference = reference.copy()
         reference[:, new_aps] = house_rate(heard[:, new_aps], listened[:, new_aps])
-    p = beta_rates(heard, listened, reference, prior)
+    p = shrunk_mean(heard, listened, reference, prior)
     return clip_hearing(np.where(listened > 0, p, reference))
 
 
@@ -563,7 +563,7 @@ def _new_ap(mass: FloatArray, total: FloatArray, total_sq: FloatArray, prior: fl
     pooled_mean = float(total.sum()) / pooled_mass
     pooled_var = float(total_sq.sum()) / pooled_mass - pooled_mean**2
     std = math.sqrt(max(pooled_var, min_std_db**2))
-    means = (prior * pooled_mean + total) / (prior + mass)
+    means = shrunk_mean(total, mass, pooled_mean, prior)
     return means, np.full_like(means, std)
 
 
