@@ -11,14 +11,14 @@ from pathlib import Path
 import greenloc
 
 ROOT = Path(greenloc.__file__).parent
-BASE = {"errors", "seeding", "atomic", "geometry", "observations", "records", "ranges"}
+BASE = {"errors", "seeding", "atomic", "geometry", "observations", "records", "settings"}
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "seeding": {"errors"},
     "geometry": {"errors"},
     "records": {"errors"},
     "atomic": {"errors"},
-    "ranges": {"errors"},
+    "settings": {"errors"},
     "observations": {"errors", "geometry"},
     "hmm": {"errors"},
     "reestimate": BASE | {"hmm"},

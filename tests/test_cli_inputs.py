@@ -12,7 +12,6 @@ import json
 import math
 import tempfile
 import time
-from dataclasses import fields
 from pathlib import Path
 from typing import Any
 from unittest import mock
@@ -34,7 +33,9 @@ from greenloc.experiments.config import (
     Interval,
     SimulationConfig,
     ValidationConfig,
+    build_config,
 )
+from greenloc.settings import flat_keys, flat_values
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--layouts", "1", "--plays", "1", "--steps", "2", "--policies", "greedy", "--aps", "5",
@@ -101,19 +102,18 @@ def _sphere_folder(root: Path, names: tuple[str, ...] = ("00001", "00002")) -> P
 # ----------------------------------------------------------------- the range table
 
 
-def test_every_config_field_has_a_range_and_its_type() -> None:
-    names = {f.name for cls in (ControllerConfig, SimulationConfig, ValidationConfig)
-             for f in fields(cls)}
+def test_every_config_key_is_declared_with_its_type() -> None:
+    names = {k for cls in (ControllerConfig, SimulationConfig, ValidationConfig)
+             for k in flat_keys(cls)}
     assert names == set(RANGES)
-    kinds = {"int": int, "float": float, "float | None": float, "str": str, "bool": bool,
-             "dict[str, Any]": dict}
     for cls in (SimulationConfig, ValidationConfig):
-        for f in fields(cls):
-            default = getattr(cls(), f.name)
-            key = RANGES[f.name]
-            assert key.many == isinstance(default, tuple), f.name
-            annotation = str(f.type).replace("tuple[", "").replace(", ...]", "")
-            assert kinds[annotation] is key.kind, f.name
+        defaults = flat_values(cls())
+        for name, key in flat_keys(cls).items():
+            default = defaults[name]
+            assert key.many == isinstance(default, tuple), name
+            items = default if key.many else (default,)
+            assert all(isinstance(v, key.kind) or (v is None and key.optional)
+                       for v in items), name
 
 
 def _boundary_base(cls: type) -> dict[str, Any]:
@@ -135,8 +135,7 @@ def _just_outside(key: Any, interval: Interval) -> list[Any]:
 @pytest.mark.parametrize("cls", [SimulationConfig, ValidationConfig])
 def test_each_numeric_key_takes_the_ends_of_its_range_and_nothing_beyond(cls: type) -> None:
     base = _boundary_base(cls)
-    for f in fields(cls):
-        key = RANGES[f.name]
+    for name, key in flat_keys(cls).items():
         if not isinstance(key.range, Interval):
             continue
         interval = key.range
@@ -144,10 +143,10 @@ def test_each_numeric_key_takes_the_ends_of_its_range_and_nothing_beyond(cls: ty
                                        (interval.high, interval.high_open)) if not is_open]
         for value in inside:
             value = int(value) if key.kind is int else float(value)
-            cls(**{**base, f.name: (value,) if key.many else value})
+            build_config(cls, {**base, name: (value,) if key.many else value}, {})
         for value in _just_outside(key, interval):
-            with pytest.raises(GreenlocError, match=f.name):
-                cls(**{**base, f.name: (value,) if key.many else value})
+            with pytest.raises(GreenlocError, match=name):
+                build_config(cls, {**base, name: (value,) if key.many else value}, {})
 
 
 def test_the_documented_ranges() -> None:
@@ -177,9 +176,9 @@ def _default_text(value: Any) -> str:
                                           (ValidationConfig, "docs/validation.md")])
 def test_docs_table_lists_every_key_with_type_default_and_range(cls: type, doc: str) -> None:
     text = (ROOT / doc).read_text(encoding="utf-8")
-    for f in fields(cls):
-        key = RANGES[f.name]
-        row = (f"| `{f.name}` | {key.type_text} | {_default_text(getattr(cls(), f.name))} | "
+    defaults = flat_values(cls())
+    for name, key in flat_keys(cls).items():
+        row = (f"| `{name}` | {key.type_text} | {_default_text(defaults[name])} | "
                f"{key.range_text} |")
         assert row in text, row
     for name, key in OPTION_RANGES.items():

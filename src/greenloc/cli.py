@@ -8,7 +8,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,16 +16,17 @@ import click
 
 from greenloc import __version__
 from greenloc.atomic import check_not_an_input, check_output_dir
+from greenloc.controller import KEY_ALIASES, ControllerTable
 from greenloc.datasets import ENV_VAR
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import (
-    ControllerConfig,
     SimulationConfig,
     ValidationConfig,
     build_config,
     check_value,
     read_section,
 )
+from greenloc.settings import default_text, flat_keys, flat_values
 
 
 class _OneLineError(click.ClickException):
@@ -169,72 +170,49 @@ def _check_execution(workers: int | None, dask_scheduler: str | None) -> None:
         check_scheduler(dask_scheduler)
 
 
-def _default(cls: type, key: str) -> str:
-    """A config field's default as the help text shows it."""
-    value = getattr(cls(), key)
-    return ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+def _help(doc: str, default: Any) -> str:
+    """An option's help: its key's doc, then its default as the docs show it."""
+    if isinstance(default, tuple):
+        shown = ",".join(map(str, default)) or "none"
+    else:
+        shown = default_text(default)
+    return f"{doc[:1].upper()}{doc[1:]} (default {shown})."
 
 
-_C = ControllerConfig
-_CONTROLLER_OPTIONS: list[tuple[str, Any, str]] = [
-    ("--policies", str, "greedy, epsilon-greedy, softmax, always-on, always-off "
-                        f"(default {_default(_C, 'policies')})."),
-    ("--seed", int, f"Study seed (default {_default(_C, 'seed')})."),
-    ("--agent", str, f"sarsa, q-learning or expected-sarsa (default {_default(_C, 'agent')})."),
-    ("--alpha", float, f"Learning rate (default {_default(_C, 'alpha')})."),
-    ("--gamma", float, f"Discount factor (default {_default(_C, 'gamma')})."),
-    ("--epsilon", float, f"Epsilon of epsilon-greedy (default {_default(_C, 'epsilon')})."),
-    ("--tau", float, f"Softmax temperature (default {_default(_C, 'tau')})."),
-    ("--oracle-weight", float, "Re-estimation weight of the oracle samples "
-                               f"(default {_default(_C, 'oracle_weight')})."),
-]
-"""Options of the controller, shared by simulate and validate (ControllerConfig)."""
+def _options_of(cls: type, names: Sequence[str]) -> Callable[[Any], Any]:
+    """The click options of the keys ``names`` of a settings model, made from their
+    keys (type, doc) and defaults: ``--name`` for ``name`` (and ``--old`` for an old
+    name of :data:`KEY_ALIASES`), a comma-separated list for a list, a flag for a
+    flag. Every option defaults to None (not given)."""
+    keys, defaults = flat_keys(cls), flat_values(cls())
+    old = {new: name for name, new in KEY_ALIASES.items()}
+
+    def add(fn: Any) -> Any:
+        for name in reversed(names):
+            key = keys[name]
+            flags = [f"--{n.replace('_', '-')}" for n in (name, old.get(name)) if n]
+            text = _help(key.doc, defaults[name])
+            if key.kind is bool:
+                fn = click.option(*flags, is_flag=True, default=None, help=text)(fn)
+            else:
+                kind = str if key.many else key.kind
+                fn = click.option(*flags, name, type=kind, default=None, help=text)(fn)
+        return fn
+    return add
 
 
-def _add_options(fn: Any, opts: list[tuple[str, Any, str]]) -> Any:
-    for names, kind, text in reversed(opts):  # "--new|--old": an option and its old name
-        fn = click.option(*names.split("|"), type=kind, default=None, help=text)(fn)
-    return fn
-
-
-def _keys(cls: type) -> tuple[str, ...]:
-    """The config keys of a study: its dataclass fields."""
-    from dataclasses import fields
-
-    return tuple(f.name for f in fields(cls))
-
-
-def _simulation_options(fn: Any) -> Any:
-    _S = SimulationConfig
-    opts = [
-        ("--aps", str, f"AP counts, comma-separated (default {_default(_S, 'aps')})."),
-        ("--cells", str, f"Layout sizes in cells (default {_default(_S, 'cells')})."),
-        ("--coverage", str, f"Oracle coverages in (0, 1] (default {_default(_S, 'coverage')})."),
-        ("--layouts", int, "Independent random layouts per configuration "
-                           f"(default {_default(_S, 'layouts')})."),
-        ("--plays", int, f"Plays per run (default {_default(_S, 'plays')})."),
-        ("--steps", int, f"Steps per play (default {_default(_S, 'steps')})."),
-        *_CONTROLLER_OPTIONS,
-        ("--label-mode", str, "hard (oracle labels) or soft (fused posterior) "
-                              f"(default {_default(_S, 'label_mode')})."),
-        ("--method", str, "Update method: paper (the weighted update) or adaptive "
-                          f"(default {_default(_S, 'method')})."),
-        ("--snr-db", float, "SNR of the Control model's noise in dB "
-                            f"(default {_default(_S, 'snr_db')})."),
-        ("--calibration-draws", int, "Calibration draws per cell and AP "
-                                     f"(default {_default(_S, 'calibration_draws')})."),
-        ("--sensitivity-dbm", float, "Receiver sensitivity in dBm: readings below it are "
-                                     "lost (default: none lost, the paper's)."),
-        ("--missing", str, "The models' emission family: ignore, or hear (needs "
-                           f"--sensitivity-dbm) (default {_default(_S, 'missing')})."),
-    ]
-    return _add_options(fn, opts)
+_CONTROLLER_KEYS = ("policies", "seed", "agent", "alpha", "gamma", "epsilon", "tau",
+                    "oracle_weight", "label_mode", "method")
+"""The controller's options, shared by simulate and validate (ControllerConfig)."""
+_simulation_options = _options_of(SimulationConfig, (
+    "aps", "cells", "coverage", "layouts", "plays", "steps", *_CONTROLLER_KEYS, "snr_db",
+    "calibration_draws", "sensitivity_dbm", "missing"))
 
 
 def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | None,
                        options: dict[str, Any]) -> SimulationConfig:
     """Defaults, then the config file (top level or its [simulation] table), then options."""
-    overrides = {k: options.get(k) for k in _keys(SimulationConfig) if k in options}
+    overrides = {k: options.get(k) for k in flat_keys(SimulationConfig) if k in options}
     config: SimulationConfig = build_config(SimulationConfig, file_values, overrides,
                                             config_file)
     return config
@@ -355,9 +333,7 @@ def _validation_config(file_values: dict[str, Any] | None, config_file: Path | N
     unless the file or the options chose them."""
     from greenloc.experiments.validation import apply_scenario
 
-    overrides = {k: options.get(k) for k in _keys(ValidationConfig) if k in options}
-    if overrides.get("trust_cameras") is False:
-        overrides["trust_cameras"] = None  # flag not given: keep the file's value
+    overrides = {k: options.get(k) for k in flat_keys(ValidationConfig) if k in options}
     config: ValidationConfig = build_config(ValidationConfig, file_values, overrides,
                                             config_file)
     given = set((file_values or {}).keys()) | {k for k, v in overrides.items() if v is not None}
@@ -381,44 +357,10 @@ def _run_validation_study(root: Path, out: Path, configs: list[ValidationConfig]
     return report
 
 
-def _validation_options(fn: Any) -> Any:
-    _V = ValidationConfig
-    opts: list[tuple[str, Any, str]] = [
-        ("--scenario", str, "Scenario name; A (3 random training sequences), B (train "
-                            "00001-00003, test 00006-00008), L (leave one recording "
-                            "out: run r tests recording r, every other one trains) and S "
-                            "(chains of two and three recordings streamed one after "
-                            "another, every other one trains; L and S: the default runs "
-                            "rounded up to a multiple of the recordings, other --runs must "
-                            "be one) set their sequences "
-                            f"(default {_default(_V, 'scenario')})."),
-        ("--runs", int, f"Independent runs (default {_default(_V, 'runs')})."),
-        ("--train-count", int, "Training sequences drawn at random per run "
-                               f"(default {_default(_V, 'train_count')})."),
-        ("--train-sequences", str, "Training sequences, comma-separated (fixed in every run)."),
-        ("--test-sequences", str, "Test sequences, comma-separated (default: all the others)."),
-        ("--play-seconds", float, "Play length in seconds "
-                                  f"(default {_default(_V, 'play_seconds')})."),
-        ("--window-seconds", float, "Window length in seconds "
-                                    f"(default {_default(_V, 'window_seconds')})."),
-        *_CONTROLLER_OPTIONS,
-        ("--label-mode", str, "soft (fused posterior with PIR) or hard (cameras) "
-                              f"(default {_default(_V, 'label_mode')})."),
-        ("--method", str, "Update method: adaptive (MAP adaptation) or paper (the weighted "
-                          f"update) (default {_default(ValidationConfig, 'method')})."),
-        ("--min-mass", float, "Responsibility a (room, AP) pair needs to be updated."),
-        ("--emission-pseudocounts", float, "Readings the old Gaussian is worth in an update."),
-        ("--weak-model|--pir-model", str, "train (the weak sensors' (PIRs') confusion from the "
-                                          "training labels), symmetric or none "
-                                          f"(default {_default(_V, 'weak_model')})."),
-        ("--weak-hit-prob|--pir-hit-prob", float, "Hit probability of the symmetric weak "
-                                                  "sensor model (default "
-                                                  f"{_default(_V, 'weak_hit_prob')})."),
-    ]
-    fn = _add_options(fn, opts)
-    fn = click.option("--trust-cameras", is_flag=True, default=False,
-                      help="Use the camera files as they are (no audit remap).")(fn)
-    return fn
+_validation_options = _options_of(ValidationConfig, (
+    "scenario", "runs", "train_count", "train_sequences", "test_sequences", "play_seconds",
+    "window_seconds", *_CONTROLLER_KEYS, "min_mass", "emission_pseudocounts", "weak_model",
+    "weak_hit_prob", "trust_cameras"))
 
 
 @main.command()
@@ -455,20 +397,9 @@ def validate(sphere: Path | None, out: Path, config_file: Path | None, workers: 
                           loaded)
 
 
-_METHOD_OPTIONS: list[tuple[str, Any, str]] = [
-    ("--seed", int, f"Seed of the controller (default {_default(_C, 'seed')})."),
-    ("--oracle-weight", float, "Re-estimation weight of the oracle samples "
-                               f"(default {_default(ValidationConfig, 'oracle_weight')})."),
-    ("--label-mode", str, "soft (fused posterior with the weak sensors) or hard "
-                          f"(default {_default(ValidationConfig, 'label_mode')})."),
-    ("--method", str, "Update method: adaptive (MAP adaptation) or paper (the weighted "
-                      f"update) (default {_default(ValidationConfig, 'method')})."),
-]
+_method_options = _options_of(ControllerTable, ("seed", "oracle_weight", "label_mode",
+                                                "method"))
 """Method options of fit and run; every other setting is in the deployment's [controller]."""
-
-
-def _method_options(fn: Any) -> Any:
-    return _add_options(fn, _METHOD_OPTIONS)
 
 
 def _method_overrides(options: dict[str, Any]) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from greenloc.controller.policy import (
     POLICIES,
     Controller,
     ControllerSettings,
+    KnownPolicy,
     check_policy,
 )
 from greenloc.controller.settings import (
@@ -26,6 +27,8 @@ from greenloc.controller.settings import (
     KEY_ALIASES,
     METHOD_RANGES,
     SETTINGS_RANGES,
+    ControllerTable,
+    MethodKeys,
     MethodSettings,
     Settings,
     check_method,
@@ -37,7 +40,8 @@ from greenloc.controller.warmup import warm_up
 
 __all__ = ["A1", "A2", "CONTROLLER_RANGES", "DEFAULT_POLICY", "FIT_RANGES", "FIXED_POLICIES",
            "KEY_ALIASES", "LEARNING_POLICIES", "METHOD_RANGES", "MODE_NAMES", "POLICIES", "S1",
-           "S2", "SETTINGS_RANGES", "Controller", "ControllerSettings", "MethodSettings",
+           "S2", "SETTINGS_RANGES", "Controller", "ControllerSettings", "ControllerTable",
+           "KnownPolicy", "MethodKeys", "MethodSettings",
            "SensingStep", "Settings", "base_reward", "boost", "check_method", "check_policy",
            "mode_space",
            "read_settings", "sensing_step", "start_from", "warm_up"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Annotated, Any
 
 from greenloc.agents import (
     AGENT_KINDS,
@@ -27,6 +28,7 @@ from greenloc.agents import (
 from greenloc.controller.mdp import A1, A2, mode_space
 from greenloc.errors import GreenlocError
 from greenloc.seeding import AGENT_STREAM, Seed, child_rng
+from greenloc.settings import Interval, Key, OneOf, settings
 
 LEARNING_POLICIES = POLICY_NAMES
 """Policies of a learning agent."""
@@ -152,23 +154,37 @@ class Controller:
 
 
 @dataclass(frozen=True)
+class KnownPolicy(OneOf):
+    """A policy the controller knows, refused as :func:`check_policy` refuses it."""
+
+    choices: tuple[str, ...] = POLICIES
+
+    def refused(self, name: str, value: Any, integer: bool) -> str:
+        """``unknown policy 'x'; choose one of ...``."""
+        return f"unknown policy {value!r}; choose one of {', '.join(self.choices)}"
+
+
+@settings
 class ControllerSettings:
     """The controller a config or a ``[controller]`` table asks for.
 
     Every default is the paper's, taken from the component that owns it (the
-    agents, the policies).
+    agents, the policies); every range and doc is the field's :class:`Key`.
     """
 
-    policy: str = DEFAULT_POLICY
-    seed: int = 0
-    agent: str = AGENT_KINDS[0]
-    alpha: float = DEFAULT_ALPHA
-    gamma: float = DEFAULT_GAMMA
-    epsilon: float = EpsilonGreedy.epsilon
-    tau: float = Softmax.tau
-
-    def __post_init__(self) -> None:
-        check_policy(self.policy)
+    policy: Annotated[str, Key(str, KnownPolicy(), "the controller's policy")] = \
+        DEFAULT_POLICY
+    seed: Annotated[int, Key(int, Interval(0, 10**18), "seed of the controller's "
+                                                       "exploration")] = 0
+    agent: Annotated[str, Key(str, OneOf(AGENT_KINDS), "learning rule")] = AGENT_KINDS[0]
+    alpha: Annotated[float, Key(float, Interval(0.0, 1.0, low_open=True),
+                                "learning rate")] = DEFAULT_ALPHA
+    gamma: Annotated[float, Key(float, Interval(0.0, 1.0), "discount factor")] = \
+        DEFAULT_GAMMA
+    epsilon: Annotated[float, Key(float, Interval(0.0, 1.0),
+                                  "exploration of epsilon-greedy")] = EpsilonGreedy.epsilon
+    tau: Annotated[float, Key(float, Interval(0.0, 1e6, low_open=True),
+                              "softmax temperature")] = Softmax.tau
 
     def make_controller(self, seed: Seed | None = None) -> Controller:
         """A fresh controller; the agent's exploration is seeded by

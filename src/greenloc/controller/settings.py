@@ -10,8 +10,10 @@ with the studies (``method``, ``oracle_weight``, ``label_mode``, ``min_mass``,
 ``"hear"``, a missing reading as evidence, or ``"ignore"``, and ``hear_prior``).
 ``[method]`` holds the update method's own options (for ``method = "adaptive"``: ``room_prior``,
 ``play_mass_cap``, ...), passed to :func:`~greenloc.reestimate.make_update_method`.
-Every value is checked against :data:`SETTINGS_RANGES`, the same keys and ranges
-``greenloc validate`` checks its config with. The defaults are those of the SPHERE
+Every key is declared once, on the model that owns it (:class:`ControllerTable` holds
+the controller's :class:`~greenloc.controller.ControllerSettings`, :class:`MethodKeys` and
+the fit's :class:`~greenloc.localiser.FitSettings`), the same keys ``greenloc validate``
+reads its config with (:mod:`greenloc.settings`). The defaults are those of the SPHERE
 validation (the update method chosen by cross-validation there) and the paper's
 recommended policy, epsilon-greedy.
 """
@@ -20,20 +22,12 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Annotated, Any
 
-from greenloc.agents import AGENT_KINDS
-from greenloc.controller.policy import (
-    DEFAULT_POLICY,
-    POLICIES,
-    ControllerSettings,
-    check_policy,
-)
+from greenloc.controller.policy import ControllerSettings
 from greenloc.errors import GreenlocError
-from greenloc.hmm.model import MISSING
-from greenloc.localiser import WEAK_MODELS, FitSettings, ModelFolder
-from greenloc.ranges import Interval, Key, NamesOf, OneOf, coerce
+from greenloc.localiser import FitSettings, ModelFolder
 from greenloc.reestimate import (
     LABEL_MODES,
     UPDATE_METHODS,
@@ -43,45 +37,59 @@ from greenloc.reestimate import (
     make_update_method,
     method_options,
 )
+from greenloc.settings import (
+    Composed,
+    Interval,
+    Key,
+    NamesOf,
+    OneOf,
+    flat_keys,
+    flat_values,
+    read,
+    settings,
+)
 
-CONTROLLER_RANGES: dict[str, Key] = {
-    "policy": Key(str, OneOf(POLICIES)),
-    "seed": Key(int, Interval(0, 10**18)),
-    "agent": Key(str, OneOf(AGENT_KINDS)),
-    "alpha": Key(float, Interval(0.0, 1.0, low_open=True)),
-    "gamma": Key(float, Interval(0.0, 1.0)),
-    "epsilon": Key(float, Interval(0.0, 1.0)),
-    "tau": Key(float, Interval(0.0, 1e6, low_open=True)),
-}
+
+@settings
+class MethodKeys:
+    """The update method's name and the settings methods share with the studies (the
+    defaults are those of the SPHERE validation)."""
+
+    method: Annotated[str, Key(str, NamesOf(UPDATE_METHODS),
+                               "update method (docs/adaptation.md)")] = AdaptiveUpdate.name
+    oracle_weight: Annotated[float, Key(float, Interval(0.0, 1.0), "re-estimation weight "
+                                        "of the oracle samples")] = ReestimationConfig.weight
+    label_mode: Annotated[str, Key(str, OneOf(LABEL_MODES), "what the update learns from: "
+                                   "hard, the hard oracles' labels; soft, the fused "
+                                   "posterior with the weak sensors")] = "soft"
+    min_mass: Annotated[float, Key(float, Interval(0.0, 1e6, low_open=True),
+                                   "responsibility a (room, AP) pair needs to be "
+                                   "updated")] = 1.0
+    emission_pseudocounts: Annotated[float, Key(float, Interval(0.0, 1e9), "readings the "
+                                                "old Gaussian is worth (kappa_e)")] = 300.0
+
+
+@settings
+class ControllerTable:
+    """Every key of a deployment's ``[controller]``: the controller, the update method's
+    shared settings and the fit of the starting model, in that order."""
+
+    controller: Annotated[ControllerSettings, Composed()] = ControllerSettings()
+    shared: Annotated[MethodKeys, Composed()] = MethodKeys()
+    fit: Annotated[FitSettings, Composed()] = FitSettings()
+
+
+CONTROLLER_RANGES: dict[str, Key] = flat_keys(ControllerSettings)
 """The controller's keys."""
-METHOD_RANGES: dict[str, Key] = {
-    "method": Key(str, NamesOf(UPDATE_METHODS)),
-    "oracle_weight": Key(float, Interval(0.0, 1.0)),
-    "label_mode": Key(str, OneOf(LABEL_MODES)),
-    "min_mass": Key(float, Interval(0.0, 1e6, low_open=True)),
-    "emission_pseudocounts": Key(float, Interval(0.0, 1e9)),
-}
+METHOD_RANGES: dict[str, Key] = flat_keys(MethodKeys)
 """The update method's name and the settings methods share with the studies."""
-FIT_RANGES: dict[str, Key] = {
-    "weak_model": Key(str, OneOf(WEAK_MODELS)),
-    "weak_hit_prob": Key(float, Interval(0.0, 1.0, low_open=True, high_open=True)),
-    "min_std_db": Key(float, Interval(0.01, 100.0)),
-    "smoothing": Key(float, Interval(0.0, 1e6)),
-    "missing": Key(str, OneOf(MISSING)),
-    "hear_prior": Key(float, Interval(1e-6, 1e6)),
-    "std_prior": Key(float, Interval(0.0, 1e6)),
-}
+FIT_RANGES: dict[str, Key] = flat_keys(FitSettings)
 """The fit of the starting model (``weak_*``: the weak sensors' evidence model)."""
+SETTINGS_RANGES: dict[str, Key] = flat_keys(ControllerTable)
+"""Every key of ``[controller]``."""
 KEY_ALIASES: dict[str, str] = {"pir_model": "weak_model", "pir_hit_prob": "weak_hit_prob"}
 """Old names of keys, still read (a configuration written before sensor kinds were
 generic)."""
-SETTINGS_RANGES: dict[str, Key] = {**CONTROLLER_RANGES, **METHOD_RANGES, **FIT_RANGES}
-"""Every key of ``[controller]``."""
-
-METHOD_DEFAULTS: dict[str, Any] = {
-    "method": AdaptiveUpdate.name, "oracle_weight": ReestimationConfig.weight,
-    "label_mode": "soft", "min_mass": 1.0, "emission_pseudocounts": 300.0}
-"""The update method's defaults (those of the SPHERE validation)."""
 
 
 @dataclass(frozen=True)
@@ -127,38 +135,22 @@ def read_settings(controller_table: Mapping[str, Any] | None = None,
             raise GreenlocError(f"{origin}: policies must list one policy for a deployment, "
                                 f"got {policies!r}; write policy = \"...\"")
         table.setdefault("policy", policies[0])
-    values = coerce(SETTINGS_RANGES, table, origin, aliases=KEY_ALIASES)
     cli = {k: v for k, v in (overrides or {}).items() if v is not None}
-    values.update(coerce(SETTINGS_RANGES, cli, "command line", aliases=KEY_ALIASES))
-    def where(key: str) -> str:
-        return "command line" if key in cli else origin
-
-    if "policy" in values:  # the message that names the known policies
-        try:
-            check_policy(values["policy"])
-        except GreenlocError as exc:
-            raise GreenlocError(f"{where('policy')}: {exc}") from None
-    checked = {k: _checked(SETTINGS_RANGES[k], k, v, where(k)) for k, v in values.items()}
-    own = dict(method_table or {})
-    effective = {"policy": DEFAULT_POLICY, **_defaults(), **checked}
-    controller = ControllerSettings(**{f.name: effective[f.name]
-                                       for f in fields(ControllerSettings)})
-    fit = FitSettings(min_std_db=effective["min_std_db"], smoothing=effective["smoothing"],
-                      weak_model=effective["weak_model"],
-                      weak_hit_prob=effective["weak_hit_prob"], missing=effective["missing"],
-                      hear_prior=effective["hear_prior"], std_prior=effective["std_prior"])
+    read_table, given = read(ControllerTable, [(table, origin), (cli, "command line")],
+                             aliases=KEY_ALIASES)
+    effective = flat_values(read_table)
     name = effective["method"]
-    shared = method_options(name, effective)
     takes = UPDATE_METHODS[name].config_keys
-    unused = [k for k in checked if k in METHOD_RANGES and k != "method" and k not in takes]
+    unused = [k for k in given if k in METHOD_RANGES and k != "method" and k not in takes]
     if unused:
         verb = "does" if len(unused) == 1 else "do"
-        raise GreenlocError(f"{where(unused[0])}: {', '.join(unused)} {verb} not apply to the "
+        raise GreenlocError(f"{given[unused[0]]}: {', '.join(unused)} {verb} not apply to the "
                             f"{name!r} update method (set its own options in [method])")
-    method = MethodSettings(name, {**shared, **own})
+    own = dict(method_table or {})
+    method = MethodSettings(name, {**method_options(name, effective), **own})
     _check_method(method, set(own), origin.replace("[controller]", "[method]"))
-    given = bool(own) or any(k in METHOD_RANGES for k in checked)
-    return Settings(controller, method, fit, given, effective)
+    method_given = bool(own) or any(k in METHOD_RANGES for k in given)
+    return Settings(read_table.controller, method, read_table.fit, method_given, effective)
 
 
 def start_from(folder: ModelFolder, settings: Settings, controller_table: Mapping[str, Any],
@@ -217,19 +209,3 @@ def _check_option_type(key: str, value: Any, default: Any, origin: str) -> None:
         ok, what = isinstance(value, type(default)), f"a {type(default).__name__}"
     if not ok:
         raise GreenlocError(f"{origin}: {key} must be {what}, got {value!r}")
-
-
-def _checked(key: Key, name: str, value: Any, origin: str) -> Any:
-    try:
-        return key.check(name, value)
-    except GreenlocError as exc:
-        raise GreenlocError(f"{origin}: {exc}") from None
-
-
-def _defaults() -> dict[str, Any]:
-    fit = FitSettings()
-    ctl = ControllerSettings()
-    return {**{f.name: getattr(ctl, f.name) for f in fields(ControllerSettings)},
-            **METHOD_DEFAULTS, "min_std_db": fit.min_std_db, "smoothing": fit.smoothing,
-            "weak_model": fit.weak_model, "weak_hit_prob": fit.weak_hit_prob,
-            "missing": fit.missing, "hear_prior": fit.hear_prior, "std_prior": fit.std_prior}

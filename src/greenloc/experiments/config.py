@@ -1,25 +1,26 @@
 """Configurations of the studies: defaults, ranges, validation, TOML in and out.
 
-Every key of the three configs (:class:`ControllerConfig`,
-:class:`SimulationConfig`, :class:`ValidationConfig`) has its type and range in
-one table, :data:`RANGES`; constructing a config checks every field against it,
-then the checks between fields and the size of the work (:data:`MAX_RECORDS`,
-:data:`MAX_PLAY_VALUES`, :data:`MAX_CALIBRATION_VALUES`). A value out of range,
-a repeated list item or a study too big to hold raises
+Every key of the three configs (:class:`ControllerConfig`, :class:`SimulationConfig`,
+:class:`ValidationConfig`) is a field with its :class:`~greenloc.settings.Key` (type,
+range, doc), the controller's held as its own settings
+(:class:`~greenloc.controller.ControllerSettings`) and the update method's and the
+fit's keys those of their owners; :data:`RANGES` lists them all. Constructing a
+config checks every field, then the checks between fields and the size of the work
+(:data:`MAX_RECORDS`, :data:`MAX_PLAY_VALUES`, :data:`MAX_CALIBRATION_VALUES`). A
+value out of range, a repeated list item or a study too big to hold raises
 :class:`~greenloc.errors.GreenlocError` before anything is computed or written.
 """
 
 from __future__ import annotations
 
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, TypeVar
 
 import tomli_w
 
 from greenloc.controller import (
-    CONTROLLER_RANGES,
     FIT_RANGES,
     KEY_ALIASES,
     LEARNING_POLICIES,
@@ -32,8 +33,6 @@ from greenloc.errors import GreenlocError
 from greenloc.home.deployment import TIMING_RANGES
 from greenloc.home.deployment import play_windows as play_windows_of
 from greenloc.localiser import FitSettings
-from greenloc.ranges import Flag, Interval, Key, Name, OneOf, Options, shown
-from greenloc.ranges import coerce as coerce_keys
 from greenloc.reestimate import (
     AdaptiveUpdate,
     PaperUpdate,
@@ -42,55 +41,34 @@ from greenloc.reestimate import (
     make_update_method,
     method_options,
 )
+from greenloc.settings import (
+    Composed,
+    Flag,
+    Interval,
+    Key,
+    Name,
+    OneOf,
+    Options,
+    flat_keys,
+    flat_values,
+    read,
+    settings,
+    shown,
+)
 from greenloc.sim.radio import SENSITIVITY_RANGE_DBM
 
 __all__ = ["MAX_CALIBRATION_VALUES", "MAX_PLAY_VALUES", "MAX_RECORDS", "OPTION_RANGES",
-           "RANGES", "ControllerConfig", "Flag", "Interval", "Key", "Name",
-           "OneOf", "SimulationConfig", "ValidationConfig", "build_config", "check_value",
-           "coerce", "read_section", "read_toml", "to_toml"]
+           "RANGES", "ControllerConfig", "SimulationConfig", "ValidationConfig",
+           "build_config", "check_value", "read_section", "read_toml", "to_toml"]
 
-RANGES: dict[str, Key] = {
-    # ControllerConfig: both studies and greenloc fit / run (the controller's own keys)
-    "policies": Key(str, OneOf(POLICIES), many=True),
-    **{k: v for k, v in CONTROLLER_RANGES.items() if k != "policy"},
-    **METHOD_RANGES,
-    "method_options": Key(dict, Options("the update method's own options")),
-    # SimulationConfig
-    "aps": Key(int, Interval(1, 64), many=True),
-    "cells": Key(int, Interval(1, 2000), many=True),
-    "coverage": Key(float, Interval(0.0, 1.0, low_open=True), many=True),
-    "layouts": Key(int, Interval(1, 10_000)),
-    "plays": Key(int, Interval(1, 10**6)),
-    "steps": Key(int, Interval(1, 10**6)),
-    "snr_db": Key(float, Interval(-50.0, 100.0)),
-    "calibration_draws": Key(int, Interval(2, 10_000)),
-    "sensitivity_dbm": Key(float, Interval(*SENSITIVITY_RANGE_DBM)),
-    # ValidationConfig
-    "scenario": Key(str, Name(32)),
-    "runs": Key(int, Interval(1, 10**5)),
-    "train_count": Key(int, Interval(1, 1000)),
-    "train_sequences": Key(str, Name(64, "."), many=True, min_items=0),
-    "test_sequences": Key(str, Name(64, "."), many=True, min_items=0),
-    "play_seconds": TIMING_RANGES["play_seconds"],
-    "window_seconds": TIMING_RANGES["window_seconds"],
-    "trust_cameras": Key(bool, Flag()),
-    "annotator": Key(int, Interval(0, 99)),
-    "duty_cycles": Key(bool, Flag()),
-    **FIT_RANGES,
-}
-"""Type and range of every config key (the fields of the three config classes).
-A key of :data:`OPTIONAL_KEYS` may also be None (absent from the file: off).
-
-``play_seconds`` must moreover be at least ``window_seconds``, and no sequence
-may be both a training and a test sequence."""
-
-OPTIONAL_KEYS = frozenset({"sensitivity_dbm"})
-"""Keys whose value may be None: left out of a config file, the setting is off."""
+_SEQUENCES = Name(64, ".")
+T = TypeVar("T")
 
 OPTION_RANGES: dict[str, Key] = {
-    "workers": Key(int, Interval(1, 256)),
-    "min_windows": Key(int, Interval(1, 10**6)),
-    "min_share": Key(float, Interval(0.0, 1.0, low_open=True)),
+    "workers": Key(int, Interval(1, 256), "local worker processes"),
+    "min_windows": Key(int, Interval(1, 10**6), "windows a recording needs"),
+    "min_share": Key(float, Interval(0.0, 1.0, low_open=True), "share of a recording's "
+                                                               "windows a sensor needs"),
 }
 """Ranges of the command-line options that are not config keys (``--workers``;
 ``--min-windows`` and ``--min-share`` of ``greenloc sphere-audit``)."""
@@ -130,48 +108,47 @@ def check_record_count(count: int, breakdown: str, advice: str) -> None:
             f"are gathered and reported); {advice}")
 
 
-def _check_fields(config: Any) -> None:
-    """Check (and normalise: tuples, floats) every field of a config dataclass."""
-    for f in fields(config):
-        value = getattr(config, f.name)
-        if value is None and f.name in OPTIONAL_KEYS:
-            continue
-        object.__setattr__(config, f.name, RANGES[f.name].check(f.name, value))
-
-
 # ----------------------------------------------------------------------------- configs
 
 
-@dataclass(frozen=True)
+_METHOD = METHOD_RANGES
+_FIT = FIT_RANGES
+_TIMING = TIMING_RANGES
+
+
+@settings
 class ControllerConfig:
     """The controller and the re-estimation weight: the part both studies share.
 
-    Every default is the paper's, taken from the component that owns it (the
-    controller's settings, the update); every range is in :data:`RANGES`.
+    It holds the controller's :class:`~greenloc.controller.ControllerSettings` (its
+    ``policy`` aside: a study runs each of ``policies``), whose keys are read from the
+    study's table beside its own; every default is the paper's, taken from the
+    component that owns it (the controller's settings, the update).
     """
 
-    policies: tuple[str, ...] = LEARNING_POLICIES
-    seed: int = ControllerSettings.seed
-    agent: str = ControllerSettings.agent
-    alpha: float = ControllerSettings.alpha
-    gamma: float = ControllerSettings.gamma
-    epsilon: float = ControllerSettings.epsilon
-    tau: float = ControllerSettings.tau
-    oracle_weight: float = ReestimationConfig.weight
-    label_mode: str = "hard"
-    method: str = PaperUpdate.name
-    method_options: dict[str, Any] = field(default_factory=dict, hash=False)
+    policies: Annotated[tuple[str, ...], Key(str, OneOf(POLICIES), "controllers run on "
+                                             "every run", many=True)] = LEARNING_POLICIES
+    controller: Annotated[ControllerSettings, Composed(hidden=("policy",), docs={
+        "seed": "study seed"})] = ControllerSettings()
+    oracle_weight: Annotated[float, _METHOD["oracle_weight"]] = ReestimationConfig.weight
+    label_mode: Annotated[str, _METHOD["label_mode"]] = "hard"
+    method: Annotated[str, _METHOD["method"]] = PaperUpdate.name
+    method_options: Annotated[dict[str, Any], Key(
+        dict, Options("the update method's own options"), "the method's own options, a "
+        "table in the config file (e.g. room_prior = 10.0 for the adaptive update); an "
+        "option the method does not take is refused")] = field(default_factory=dict,
+                                                               hash=False)
     """The update method's own options (``[validation.method_options]``, say)."""
 
     def __post_init__(self) -> None:
-        _check_fields(self)
         check_method(self.method, self.method_options, "method_options")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for the tuples), as written to TOML; an optional key that is
         off (None) is left out, as TOML has no null."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()
-                if not (v is None and k in OPTIONAL_KEYS)}
+        keys = flat_keys(type(self))
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in flat_values(self).items()
+                if not (v is None and keys[k].optional)}
 
     def update_method(self) -> UpdateMethod:
         """The update method the localiser learns with, built by the registry
@@ -179,17 +156,20 @@ class ControllerConfig:
         (``"paper"``: ``oracle_weight``, ``label_mode`` and, in the validation,
         ``min_mass`` and ``emission_pseudocounts``; ``"adaptive"``: its own defaults,
         ``docs/adaptation.md``)."""
-        shared = method_options(self.method, asdict(self))
+        shared = method_options(self.method, flat_values(self))
         return make_update_method(self.method, **{**shared, **self.method_options})
 
     def controller_settings(self, policy: str) -> ControllerSettings:
         """The controller of one policy of the study."""
-        return ControllerSettings(policy=policy, seed=self.seed, agent=self.agent,
-                                  alpha=self.alpha, gamma=self.gamma, epsilon=self.epsilon,
-                                  tau=self.tau)
+        return replace(self.controller, policy=policy)
+
+    @property
+    def seed(self) -> int:
+        """The study's seed (its controller's)."""
+        return self.controller.seed
 
 
-@dataclass(frozen=True)
+@settings
 class SimulationConfig(ControllerConfig):
     """The simulation study (paper section 4): the grid, the run length, the method.
 
@@ -200,20 +180,29 @@ class SimulationConfig(ControllerConfig):
     :data:`MAX_CALIBRATION_VALUES`.
     """
 
-    aps: tuple[int, ...] = (5, 6, 7, 8)
-    cells: tuple[int, ...] = (10, 20, 30)
-    coverage: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
-    layouts: int = 20
-    plays: int = 100
-    steps: int = 100
-    snr_db: float = 3.0
-    calibration_draws: int = 10
-    sensitivity_dbm: float | None = None
+    aps: Annotated[tuple[int, ...], Key(int, Interval(1, 64), "numbers of access points",
+                                        many=True)] = (5, 6, 7, 8)
+    cells: Annotated[tuple[int, ...], Key(int, Interval(1, 2000), "layout sizes (1 m x 1 m "
+                                          "cells)", many=True)] = (10, 20, 30)
+    coverage: Annotated[tuple[float, ...], Key(
+        float, Interval(0.0, 1.0, low_open=True), "share of cells with an oracle",
+        many=True)] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+    layouts: Annotated[int, Key(int, Interval(1, 10_000), "independent random layouts per "
+                                "(APs, cells)")] = 20
+    plays: Annotated[int, Key(int, Interval(1, 10**6), "plays per run")] = 100
+    steps: Annotated[int, Key(int, Interval(1, 10**6), "steps per play (T)")] = 100
+    snr_db: Annotated[float, Key(float, Interval(-50.0, 100.0), "SNR of the Control model's "
+                                 "noise")] = 3.0
+    calibration_draws: Annotated[int, Key(int, Interval(2, 10_000), "calibration draws per "
+                                          "cell and AP")] = 10
+    sensitivity_dbm: Annotated[float | None, Key(
+        float, Interval(*SENSITIVITY_RANGE_DBM), "receiver sensitivity: a reading below it "
+        "is lost (NaN); absent (None, the paper's): none lost", optional=True)] = None
     """The receiver sensitivity (dBm): readings below it are lost; None (the paper's)
     loses none (``docs/simulation.md``)."""
-    missing: str = "ignore"
+    missing: Annotated[str, _FIT["missing"]] = "ignore"
     """The simulated models' emission family (``"hear"`` needs ``sensitivity_dbm``)."""
-    hear_prior: float = 2.0
+    hear_prior: Annotated[float, _FIT["hear_prior"]] = 2.0
     """The simulation's own (as its 0.5 dB floor): the SPHERE fit's defaults were chosen
     on SPHERE recordings, not on simulated homes."""
 
@@ -252,7 +241,7 @@ class SimulationConfig(ControllerConfig):
                 * len(self.policies) * self.plays)
 
 
-@dataclass(frozen=True)
+@settings
 class ValidationConfig(ControllerConfig):
     """The SPHERE validation (paper section 5): the protocol and the method.
 
@@ -261,27 +250,39 @@ class ValidationConfig(ControllerConfig):
     ``--train-sequences 00001,00002,00003`` and so on). See ``docs/validation.md``.
     """
 
-    scenario: str = "A"
-    runs: int = 100
-    train_count: int = 3
-    train_sequences: tuple[str, ...] = ()
-    test_sequences: tuple[str, ...] = ()
-    play_seconds: float = 60.0
-    window_seconds: float = 1.0
-    label_mode: str = "soft"
-    method: str = AdaptiveUpdate.name
-    min_mass: float = 1.0
-    emission_pseudocounts: float = 300.0
-    weak_model: str = "train"
-    weak_hit_prob: float = 0.8
-    trust_cameras: bool = False
-    annotator: int = 0
-    min_std_db: float = FitSettings.min_std_db
-    smoothing: float = FitSettings.smoothing
-    missing: str = FitSettings.missing
-    hear_prior: float = FitSettings.hear_prior
-    std_prior: float = FitSettings.std_prior
-    duty_cycles: bool = True
+    scenario: Annotated[str, Key(str, Name(32), "A, B, L, S (Section 2) or a name of your "
+                                 "own")] = "A"
+    runs: Annotated[int, Key(int, Interval(1, 10**5), "independent runs")] = 100
+    train_count: Annotated[int, Key(int, Interval(1, 1000), "training sequences drawn per run "
+                                    "(at most the labelled sequences not listed as test "
+                                    "sequences)")] = 3
+    train_sequences: Annotated[tuple[str, ...], Key(str, _SEQUENCES, "fixed training "
+                                                    "sequences", many=True,
+                                                    min_items=0)] = ()
+    test_sequences: Annotated[tuple[str, ...], Key(str, _SEQUENCES, "test sequences (none: "
+                                                   "all the others); never a training "
+                                                   "sequence", many=True, min_items=0)] = ()
+    play_seconds: Annotated[float, _TIMING["play_seconds"]] = 60.0
+    window_seconds: Annotated[float, _TIMING["window_seconds"]] = 1.0
+    label_mode: Annotated[str, _METHOD["label_mode"]] = "soft"
+    method: Annotated[str, _METHOD["method"]] = AdaptiveUpdate.name
+    min_mass: Annotated[float, _METHOD["min_mass"]] = 1.0
+    emission_pseudocounts: Annotated[float, _METHOD["emission_pseudocounts"]] = 300.0
+    weak_model: Annotated[str, _FIT["weak_model"]] = FitSettings.weak_model
+    weak_hit_prob: Annotated[float, _FIT["weak_hit_prob"]] = FitSettings.weak_hit_prob
+    trust_cameras: Annotated[bool, Key(bool, Flag(), "use the camera files as recorded (no "
+                                       "audit remap)")] = False
+    annotator: Annotated[int, Key(int, Interval(0, 99), "which location_<annotator>.csv "
+                                  "labels the data")] = 0
+    min_std_db: Annotated[float, _FIT["min_std_db"]] = FitSettings.min_std_db
+    smoothing: Annotated[float, _FIT["smoothing"]] = FitSettings.smoothing
+    missing: Annotated[str, _FIT["missing"]] = FitSettings.missing
+    hear_prior: Annotated[float, _FIT["hear_prior"]] = FitSettings.hear_prior
+    std_prior: Annotated[float, _FIT["std_prior"]] = FitSettings.std_prior
+    duty_cycles: Annotated[bool, Key(bool, Flag(), "the controller's peers beside the "
+                                     "policies: each learning policy's duty cycle at its "
+                                     "energy in the same run and always-on and "
+                                     "always-off")] = True
     """The controller's peers beside the policies: each learning policy's duty cycle at
     the energy it used in the same run, and always-on and always-off."""
 
@@ -300,10 +301,8 @@ class ValidationConfig(ControllerConfig):
 
     def fit_settings(self) -> FitSettings:
         """How the Control model and the weak sensors' table are fitted."""
-        return FitSettings(min_std_db=self.min_std_db, smoothing=self.smoothing,
-                           weak_model=self.weak_model, weak_hit_prob=self.weak_hit_prob,
-                           missing=self.missing, hear_prior=self.hear_prior,
-                           std_prior=self.std_prior)
+        values = flat_values(self)
+        return FitSettings(**{k: values[k] for k in FIT_RANGES})
 
     @property
     def play_windows(self) -> int:
@@ -312,14 +311,13 @@ class ValidationConfig(ControllerConfig):
         return play_windows_of(self.play_seconds, self.window_seconds)
 
 
+RANGES: dict[str, Key] = {**flat_keys(SimulationConfig), **flat_keys(ValidationConfig)}
+"""Type, range and doc of every config key (the keys of the two studies' configs, each
+declared once on the model that owns it). ``play_seconds`` must moreover be at least
+``window_seconds``, and no sequence may be both a training and a test sequence."""
+
+
 # ----------------------------------------------------------------------------- TOML
-
-
-def coerce(cls: type, values: dict[str, Any], origin: str) -> dict[str, Any]:
-    """Check keys against the dataclass ``cls`` and convert values to the keys' types
-    (:func:`greenloc.ranges.coerce` over :data:`RANGES`)."""
-    return coerce_keys(RANGES, values, origin, known=[f.name for f in fields(cls)],
-                       aliases=KEY_ALIASES)
 
 
 MAX_CONFIG_BYTES = 1 << 20
@@ -389,15 +387,15 @@ def read_section(config_file: str | Path | None, section: str, *,
     return None
 
 
-def build_config(cls: type, file_values: dict[str, Any] | None, overrides: dict[str, Any],
-                 origin: str | Path | None = None) -> Any:
-    """Defaults of ``cls``, then a config file's values, then command-line overrides."""
-    values: dict[str, Any] = {}
-    if file_values is not None:
-        values.update(coerce(cls, file_values, str(origin or "config")))
-    values.update(coerce(cls, {k: v for k, v in overrides.items() if v is not None},
-                         "command line"))
-    return replace(cls(), **values)
+def build_config(cls: type[T], file_values: dict[str, Any] | None,
+                 overrides: dict[str, Any], origin: str | Path | None = None) -> T:
+    """Defaults of ``cls``, then a config file's values, then command-line overrides
+    (:func:`greenloc.settings.read`; a value out of range is refused without its
+    origin)."""
+    sources = [] if file_values is None else [(file_values, str(origin or "config"))]
+    sources.append(({k: v for k, v in overrides.items() if v is not None}, "command line"))
+    config, _ = read(cls, sources, aliases=KEY_ALIASES, name_origin=False)
+    return config
 
 
 def to_toml(values: dict[str, Any]) -> str:

@@ -29,7 +29,7 @@ from greenloc.energy import ACTUATOR_TYPES
 from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
 from greenloc.errors import GreenlocError
 from greenloc.home.recording import House
-from greenloc.ranges import Interval, Key
+from greenloc.settings import Interval, Key
 
 FloatArray = NDArray[np.float64]
 
@@ -72,8 +72,10 @@ any sensor, far below an overflow of the energy sums."""
 # ----------------------------------------------------------------------------- timing
 
 TIMING_RANGES: dict[str, Key] = {
-    "window_seconds": Key(float, Interval(0.1, 600.0)),
-    "play_seconds": Key(float, Interval(0.1, 86_400.0)),
+    "window_seconds": Key(float, Interval(0.1, 600.0), "window length (one HMM step)"),
+    "play_seconds": Key(float, Interval(0.1, 86_400.0), "play length (one decision of the "
+                                                        "controller); a whole number of "
+                                                        "windows"),
 }
 """Ranges of the window and play lengths (a deployment's ``[timing]`` and the studies'
 configs)."""

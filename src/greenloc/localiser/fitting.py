@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,6 +46,7 @@ from greenloc.hmm.em import (
     start_probabilities,
     transition_rows,
 )
+from greenloc.hmm.model import MISSING
 from greenloc.hmm.stats import SufficientStats, hearing_probabilities, one_hot
 from greenloc.observations import (
     NO_LABEL,
@@ -53,6 +55,7 @@ from greenloc.observations import (
     symmetric_weak_table,
     weak_evidence,
 )
+from greenloc.settings import Interval, Key, OneOf, settings
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -95,7 +98,7 @@ SOURCES = ("labels", "oracles", "labels+oracles", "prior")
 """Where a location's statistics come from (:attr:`LocationEvidence.source`)."""
 
 
-@dataclass(frozen=True)
+@settings
 class FitSettings:
     """How the starting model is fitted.
 
@@ -127,18 +130,24 @@ class FitSettings:
         ``hear_prior`` too, with its own smoothing, :data:`ORACLE_SMOOTHING`.
     """
 
-    min_std_db: float = 1.0
-    smoothing: float = 0.1
-    weak_model: str = "train"
-    weak_hit_prob: float = 0.8
-    missing: str = "hear"
-    hear_prior: float = 10.0
-    std_prior: float = 1000.0
-
-    def __post_init__(self) -> None:
-        if self.weak_model not in WEAK_MODELS:
-            raise GreenlocError(f"weak_model must be one of {', '.join(WEAK_MODELS)}, got "
-                                f"{self.weak_model!r}")
+    weak_model: Annotated[str, Key(str, OneOf(WEAK_MODELS), "the weak sensors' evidence "
+                                   "model")] = "train"
+    weak_hit_prob: Annotated[float, Key(float, Interval(0.0, 1.0, low_open=True,
+                                                        high_open=True),
+                                        "hit probability of the symmetric weak-sensor "
+                                        "model")] = 0.8
+    min_std_db: Annotated[float, Key(float, Interval(0.01, 100.0), "floor of the "
+                                     "emission standard deviations (dB)")] = 1.0
+    smoothing: Annotated[float, Key(float, Interval(0.0, 1e6), "pseudo-count of the "
+                                    "transitions")] = 0.1
+    missing: Annotated[str, Key(str, OneOf(MISSING), "the emission family: a missing "
+                                "reading left out (ignore) or evidence (hear)")] = "hear"
+    hear_prior: Annotated[float, Key(float, Interval(1e-6, 1e6), "windows the AP's "
+                                     "house-wide hearing rate is worth in each location's "
+                                     "hearing probability")] = 10.0
+    std_prior: Annotated[float, Key(float, Interval(0.0, 1e6), "readings the AP's pooled "
+                                    "within-location variance is worth in each location's "
+                                    "variance (0: each location's own)")] = 1000.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,57 @@
+"""The docs' key tables are made from the settings models: each marked block
+(``<!-- settings: NAME -->`` ... ``<!-- end settings -->``) is the table of its model,
+and fails here when the model changed and the docs did not.
+
+Regenerate the blocks with ``python tests/test_settings_docs.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from greenloc.controller import KEY_ALIASES, ControllerTable
+from greenloc.experiments.config import ValidationConfig
+from greenloc.settings import markdown_table, replace_block
+
+ROOT = Path(__file__).resolve().parents[1]
+_OLD_NAMES = {new: f"; `{old}` is read as its old name" for old, new in KEY_ALIASES.items()}
+
+TABLES: dict[tuple[str, str], Callable[[], str]] = {
+    ("docs/validation.md", "ValidationConfig"):
+        lambda: markdown_table(ValidationConfig, notes=_OLD_NAMES),
+    ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
+}
+"""(doc file, block name) -> the table the block holds."""
+
+
+def regenerated(doc: str, name: str) -> str:
+    """The doc's text with the block ``name`` made again from its model."""
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    return replace_block(text, name, TABLES[doc, name]())
+
+
+@pytest.mark.parametrize(("doc", "name"), sorted(TABLES))
+def test_docs_key_table_is_the_models(doc: str, name: str) -> None:
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    assert regenerated(doc, name) == text, (
+        f"{doc}: the {name} table differs from its model; run "
+        "python tests/test_settings_docs.py")
+
+
+def test_a_drifted_table_is_noticed() -> None:
+    doc, name = "docs/run.md", "controller"
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    drifted = text.replace("| learning rate |", "| the learning rate |", 1)
+    assert drifted != text
+    assert replace_block(drifted, name, TABLES[doc, name]()) == text
+
+
+if __name__ == "__main__":
+    for doc, name in TABLES:
+        new = regenerated(doc, name)
+        (ROOT / doc).write_text(new, encoding="utf-8")
+        print(f"{doc}: {name} table written", file=sys.stderr)
