@@ -408,7 +408,8 @@ def _folded(cls: type, kwargs: dict[str, Any]) -> dict[str, Any]:
         inner = {k: out.pop(k) for k in list(out)
                  if model is not None and k in flat_keys(model) and k not in composed.hidden}
         if inner:
-            held = out.get(name, cls.__pydantic_fields__[name].default)  # type: ignore[attr-defined]
+            fields = cls.__pydantic_fields__  # type: ignore[attr-defined]
+            held: Any = out.get(name, fields[name].default)
             out[name] = dataclasses.replace(held, **inner)
     return out
 
