@@ -27,15 +27,12 @@ parameter is shrunk towards:
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.hmm.stats import GaussianStats, shrunk_variances
-
-if TYPE_CHECKING:
-    from greenloc.hmm.model import GaussianHMM
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -50,7 +47,17 @@ deviations and which pairs have enough (all (N, M)), the prior's means and stand
 deviations (N, M)."""
 
 
-def e_step(model: GaussianHMM, rss_dbm: FloatArray, evidence: FloatArray | None,
+class Posterior(Protocol):
+    """What the E-step needs of a model (:class:`~greenloc.hmm.GaussianHMM` has it)."""
+
+    @property
+    def n_states(self) -> int: ...
+
+    def predict_proba(self, X: FloatArray, evidence: FloatArray | None = None
+                      ) -> FloatArray: ...
+
+
+def e_step(model: Posterior, rss_dbm: FloatArray, evidence: FloatArray | None,
            speaks: BoolArray | None = None) -> FloatArray:
     """The posterior weights (T, N) of one sequence under ``model`` with ``evidence``
     (T, N) log-likelihoods added (a hard oracle's ``-inf`` elsewhere, a weak sensor's
