@@ -137,10 +137,13 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
         shares = np.divide(blend[:, None] * counts, n, out=np.zeros_like(counts),
                            where=n > 0)
         rows = prior + shares
-    rows = np.array(rows, dtype=np.float64)
-    empty = rows.sum(axis=1) == 0
-    rows[empty] = (np.eye(rows.shape[0]) if otherwise is None else otherwise)[empty]
-    return np.asarray(rows / rows.sum(axis=1, keepdims=True), dtype=np.float64)
+    total = rows.sum(axis=1, keepdims=True)
+    empty = total[:, 0] == 0
+    if empty.any():
+        rows = np.array(rows, dtype=np.float64)
+        rows[empty] = (np.eye(rows.shape[0]) if otherwise is None else otherwise)[empty]
+        total = rows.sum(axis=1, keepdims=True)
+    return np.asarray(rows / total, dtype=np.float64)
 
 
 def start_probabilities(first: FloatArray, smoothing: float) -> FloatArray:

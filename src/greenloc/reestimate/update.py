@@ -237,7 +237,6 @@ def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
     if cfg.keep_zero_transitions:
         counts[transmat == 0.0] = 0.0
     moves = counts.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.where(moves > 0, cfg.weight * moves / (moves + cfg.transition_pseudocounts),
-                         0.0)
+    share = np.divide(cfg.weight * moves, moves + cfg.transition_pseudocounts,
+                      out=np.zeros_like(moves), where=moves > 0)
     return transition_rows(counts, (1 - share)[:, None] * transmat, blend=share)
