@@ -74,8 +74,18 @@ def _number_text(value: float) -> str:
     return f"{value:g}"
 
 
-class _Rule(abc.ABC):
-    """What every range says of a refused value."""
+class Rule(abc.ABC):
+    """A range: what it accepts, how the docs and messages say it. A rule with a
+    ``typed(name, value)`` method reads the value itself (its type and its words),
+    instead of the key's type check."""
+
+    @abc.abstractmethod
+    def contains(self, value: Any) -> bool:
+        """Whether ``value`` (of the key's type) is in the range."""
+
+    @abc.abstractmethod
+    def text(self, integer: bool) -> str:
+        """The range as the docs show it."""
 
     @abc.abstractmethod
     def requirement(self, integer: bool) -> str:
@@ -87,7 +97,7 @@ class _Rule(abc.ABC):
 
 
 @dataclass(frozen=True)
-class Interval(_Rule):
+class Interval(Rule):
     """Finite numbers from ``low`` to ``high``, each end included unless open."""
 
     low: float
@@ -118,7 +128,7 @@ class Interval(_Rule):
 
 
 @dataclass(frozen=True)
-class OneOf(_Rule):
+class OneOf(Rule):
     """One of a few names."""
 
     choices: tuple[str, ...]
@@ -137,7 +147,7 @@ class OneOf(_Rule):
 
 
 @dataclass(frozen=True)
-class Name(_Rule):
+class Name(Rule):
     """A name of 1 to ``max_length`` ASCII letters, digits, ``-``, ``_`` and ``also``."""
 
     max_length: int
@@ -160,7 +170,7 @@ class Name(_Rule):
 
 
 @dataclass(frozen=True)
-class Flag(_Rule):
+class Flag(Rule):
     """``true`` or ``false``."""
 
     def contains(self, value: bool) -> bool:
@@ -177,7 +187,7 @@ class Flag(_Rule):
 
 
 @dataclass(frozen=True, eq=False)
-class NamesOf(_Rule):
+class NamesOf(Rule):
     """One of the names of a registry, read when a value is checked (so a name
     registered after the range was made is accepted)."""
 
@@ -197,7 +207,7 @@ class NamesOf(_Rule):
 
 
 @dataclass(frozen=True)
-class Options(_Rule):
+class Options(Rule):
     """A table of named plain values (numbers, strings, true or false), checked by
     the component that takes them (an update method's own options)."""
 
@@ -216,20 +226,18 @@ class Options(_Rule):
         return self.text(integer)
 
 
-Range = Interval | OneOf | NamesOf | Name | Flag | Options
-
-
 # ----------------------------------------------------------------------------- keys
 
 
 @dataclass(frozen=True)
 class Reading:
     """Where the values being validated came from: key -> ``origin`` (a file's table or
-    ``command line``); their text is parsed, and with ``name_origin`` a value out of
-    range is refused naming its origin too."""
+    ``command line``); with ``parse`` their text is parsed, and with ``name_origin`` a
+    value out of range is refused naming its origin too."""
 
     origins: Mapping[str, str]
     name_origin: bool = True
+    parse: bool = True
 
 
 @dataclass(frozen=True)
@@ -256,7 +264,7 @@ class Key:
     """
 
     kind: type
-    range: Range
+    range: Rule
     doc: str = ""
     many: bool = False
     min_items: int = 1
@@ -281,15 +289,16 @@ class Key:
         or a :class:`GreenlocError` that names ``name`` and the range."""
         if value is None and self.optional:
             return None
+        typed = getattr(self.range, "typed", self._typed)
         if not self.many:
-            item = self._typed(name, value)
+            item = typed(name, value)
             if not self.range.contains(item):
                 raise GreenlocError(self.range.refused(name, item, self.kind is int))
             return item
         if isinstance(value, str) or not isinstance(value, tuple | list):
             raise GreenlocError(f"{name} must be a list of {self.kind.__name__}, "
                                 f"got {shown(value)}")
-        items = tuple(self._typed(f"{name} values", v) for v in value)
+        items = tuple(typed(f"{name} values", v) for v in value)
         if len(items) < self.min_items:
             raise GreenlocError(f"{name} needs at least one value")
         bad = [v for v in items if not self.range.contains(v)]
@@ -328,7 +337,7 @@ class Key:
             return self.check(name, value)
         origin = reading.origins[name]
         try:
-            parsed = self.parse(value)
+            parsed = self.parse(value) if reading.parse else value
         except (TypeError, ValueError, OverflowError) as exc:
             raise refusal(origin, f"bad value for {name!r}: {shown(value)} ({exc})") from None
         if not reading.name_origin:
@@ -500,15 +509,16 @@ def renamed(values: Mapping[str, Any], aliases: Mapping[str, str], origin: str
 
 
 def read(cls: type[T], sources: Iterable[tuple[Mapping[str, Any], str]], *,
-         aliases: Mapping[str, str] | None = None, name_origin: bool = True
-         ) -> tuple[T, dict[str, str]]:
+         aliases: Mapping[str, str] | None = None, name_origin: bool = True,
+         parse: bool = True) -> tuple[T, dict[str, str]]:
     """A model from its sources, each ``(values, origin)``, a later one's keys over an
     earlier one's, and the origin of each key given.
 
     Each source's keys must be keys of the model's table (``aliases``: old names, still
     read); its values are parsed (text from the command line, a number for a float) and
-    checked. A refusal names the value's origin (with ``name_origin`` False, a value out
-    of range is refused without it, as the studies' configs are).
+    checked (``parse`` False: taken as they are, a file's values only). A refusal names
+    the value's origin (with ``name_origin`` False, a value out of range is refused
+    without it, as the studies' configs are).
     """
     known = list(flat_keys(cls))
     values: dict[str, Any] = {}
@@ -521,7 +531,7 @@ def read(cls: type[T], sources: Iterable[tuple[Mapping[str, Any], str]], *,
                                   f"keys: {', '.join(known)}")
         values.update(given)
         origins.update(dict.fromkeys(given, origin))
-    context = {_CONTEXT: Reading(origins, name_origin)}
+    context = {_CONTEXT: Reading(origins, name_origin, parse)}
     try:
         obj: T = _adapter(cls).validate_python(_nested(cls, values), context=context)
     except pydantic.ValidationError as exc:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import fields, replace
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -20,12 +20,14 @@ from greenloc.live.adapters import IGNORED, REASONS, Inbox
 from greenloc.live.config import NUMBER_RANGES, LiveConfig, live_config
 from greenloc.live.messages import Reject
 from greenloc.live.topics import DeviceFilter
+from greenloc.settings import flat_keys
 from tests.live import synth
 from tests.live.conftest import free_port
 
 DEP = synth.deployment()
-NUMBERS = sorted(k for k in NUMBER_RANGES if k in {f.name for f in fields(LiveConfig)})
-WHOLE = {f.name for f in fields(LiveConfig) if f.type == "int"}
+KEYS = flat_keys(LiveConfig)
+NUMBERS = sorted(k for k in NUMBER_RANGES if k in KEYS)
+WHOLE = {k for k, key in KEYS.items() if key.kind is int}
 
 
 def _config(key: str, value: object) -> LiveConfig:
@@ -38,7 +40,7 @@ def _config(key: str, value: object) -> LiveConfig:
 
 
 def test_every_live_number_has_a_range_holding_its_default() -> None:
-    numeric = [f.name for f in fields(LiveConfig) if f.type in ("int", "float")]
+    numeric = [k for k, key in KEYS.items() if key.kind in (int, float) and not key.optional]
     assert sorted(numeric) == NUMBERS
     for key in NUMBERS:
         lo, hi = NUMBER_RANGES[key]

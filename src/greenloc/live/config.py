@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Annotated, Any
 
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment
 from greenloc.live.switches import TOPIC_WILDCARDS
+from greenloc.settings import Flag, Key, Rule, flat_keys, read, settings
 
 SAFE_STATES = ("on", "off", "leave")
 """A switch's state on stop (``[live] safe_state``), in order of precedence."""
@@ -32,7 +33,193 @@ def oracle_names(deployment: Deployment, role: tuple[bool, str]) -> tuple[str, .
     return tuple(o.name for o in deployment.oracles if o.is_hard == hard and o.sensor == kind)
 
 
+def check_topic_name(value: str, what: str) -> str:
+    """A topic name (or one level of it) without MQTT wildcards."""
+    if not isinstance(value, str) or not value or TOPIC_WILDCARDS.search(value):
+        raise GreenlocError(f"{what} must be a non-empty MQTT topic without '+', '#' or NUL, "
+                            f"got {value!r}")
+    return value
+
+
+class _Shape(Rule):
+    """A rule that reads the value itself (:meth:`typed`) and so holds any it returns."""
+
+    def contains(self, value: Any) -> bool:
+        """Always (``typed`` refused the others)."""
+        return True
+
+    def requirement(self, integer: bool) -> str:
+        """What a value must be, for a message."""
+        return self.text(integer)
+
+
 @dataclass(frozen=True)
+class Topic(_Shape):
+    """An MQTT topic without wildcards holding each placeholder of ``holds`` once, as a
+    whole level, and no other."""
+
+    holds: tuple[str, ...] = ()
+
+    def typed(self, name: str, value: Any) -> str:
+        """The topic, or a refusal naming the key."""
+        text = check_topic_name(value, name)
+        levels = text.split("/")
+        for held in self.holds:
+            if levels.count("{" + held + "}") != 1:
+                raise GreenlocError(f"{name} {text!r} must hold {{{held}}} once, as a whole "
+                                    "topic level")
+        stray = [lv for lv in levels if ("{" in lv or "}" in lv)
+                 and lv.strip("{}") not in self.holds]
+        if stray:
+            raise GreenlocError(
+                f"{name} {text!r}: unknown placeholder {stray[0]!r}; it may hold "
+                f"{', '.join('{' + n + '}' for n in self.holds) or 'none'}")
+        return text
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        held = ", ".join("{" + n + "}" for n in self.holds)
+        return "an MQTT topic" + (f" with {held}, each a whole level" if held else "")
+
+
+class Label(_Shape):
+    """A non-empty string."""
+
+    def typed(self, name: str, value: Any) -> str:
+        """The text, or a refusal naming the key."""
+        if not isinstance(value, str) or not value:
+            raise GreenlocError(f"{name} must be a non-empty string")
+        return value
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return "a non-empty string"
+
+
+def _level(name: Any, key: str) -> str:
+    """A map's key: one topic level."""
+    check_topic_name(name, f"{key} key")
+    if "/" in name:
+        raise GreenlocError(f"{key}: {name!r} must be one topic level (no '/')")
+    return str(name)
+
+
+class NameMap(_Shape):
+    """A table of names, each key one topic level (its values, names of the deployment,
+    are checked against it by :func:`live_config`)."""
+
+    def typed(self, name: str, value: Any) -> dict[str, Any]:
+        """The table, or a refusal naming the key."""
+        if not isinstance(value, Mapping):
+            raise GreenlocError(f"{name} must be a table of names, got {value!r}")
+        return {_level(level, name): target for level, target in value.items()}
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return "a table of one-level names"
+
+
+class ZoneMaps(_Shape):
+    """A table of cameras (one topic level each), each a table of zone = hard oracle."""
+
+    def typed(self, name: str, value: Any) -> dict[str, dict[str, Any]]:
+        """The tables, or a refusal naming the key."""
+        if not isinstance(value, Mapping):
+            raise GreenlocError(f"{name} must be a table of cameras, each a table of zone = "
+                                f"hard oracle, got {value!r}")
+        return {_level(camera, name): NameMap().typed(f"{name}.{camera}", zones)
+                for camera, zones in value.items()}
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return "a table of cameras, each a table of zone = hard oracle"
+
+
+class Patterns(_Shape):
+    """Device ids or ``fnmatch`` patterns (each checked by :func:`check_device_pattern`)."""
+
+    def typed(self, name: str, value: Any) -> tuple[str, ...]:
+        """The ids, or a refusal naming the key."""
+        if not isinstance(value, list | tuple) or not all(isinstance(d, str) for d in value):
+            raise GreenlocError(f"{name} must be a list of device ids or patterns")
+        return tuple(value)
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return "device ids or patterns, one topic level each"
+
+
+class OracleNames(_Shape):
+    """Names of oracles (the deployment's: :func:`live_config`)."""
+
+    def typed(self, name: str, value: Any) -> tuple[str, ...]:
+        """The names, or a refusal naming the key."""
+        if not isinstance(value, list | tuple) or not all(isinstance(n, str) for n in value):
+            raise GreenlocError(f"{name} must be a list of oracle names, got {value!r}")
+        return tuple(value)
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return "hard oracles of the deployment"
+
+
+class States(_Shape):
+    """A table of oracle = one of :data:`SAFE_STATES`."""
+
+    def typed(self, name: str, value: Any) -> dict[str, str]:
+        """The table, or a refusal naming the key."""
+        if not isinstance(value, Mapping) or any(v not in SAFE_STATES for v in value.values()):
+            raise GreenlocError(f"{name} must be a table of hard oracle = "
+                                f"{' | '.join(repr(v) for v in SAFE_STATES)}, got {value!r}")
+        return {str(k): str(v) for k, v in value.items()}
+
+    def text(self, integer: bool) -> str:
+        """The rule, in words."""
+        return f"a table of hard oracle = {' | '.join(SAFE_STATES)}"
+
+
+@dataclass(frozen=True)
+class Within(_Shape):
+    """A number from ``low`` to ``high`` (NaN refused); ``whole``: a whole one."""
+
+    low: float
+    high: float
+    whole: bool = False
+
+    def typed(self, name: str, value: Any) -> float:
+        """The number (an int when whole), or a refusal naming the key."""
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not self.low <= value <= self.high:  # NaN fails both
+            raise GreenlocError(f"{name} must be a number in [{self.low:g}, {self.high:g}], "
+                                f"got {value!r}")
+        if self.whole and not float(value).is_integer():
+            raise GreenlocError(f"{name} must be a whole number, got {value!r}")
+        return int(value) if self.whole else float(value)
+
+    def text(self, integer: bool) -> str:
+        """The range as the docs show it."""
+        return f"[{self.low:g}, {self.high:g}]"
+
+
+class OpenUnit(_Shape):
+    """A probability strictly between 0 and 1."""
+
+    def typed(self, name: str, value: Any) -> float:
+        """The probability, or a refusal naming the key."""
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not 0.0 < value < 1.0:
+            raise GreenlocError(f"{name} must be in (0, 1), got {value!r}")
+        return float(value)
+
+    def text(self, integer: bool) -> str:
+        """The range as the docs show it."""
+        return "(0, 1)"
+
+
+_DAY_S = 86_400.0
+
+
+@settings
 class LiveConfig:
     """How the service meets the broker: what it reads, what it writes, and its limits.
 
@@ -156,192 +343,109 @@ class LiveConfig:
         refused (``teach_flood``).
     """
 
-    rss_topic: str = "espresense/devices/{device}/{node}"
-    camera_topic: str = "frigate/events"
-    pir_topic: str = "home/pir/{sensor}"
-    door_topic: str = "zigbee2mqtt/{sensor}"
-    occupancy_topic: str = "zigbee2mqtt/{sensor}"
-    clock_topic: str = "greenloc/clock"
-    detect_topic: str = "frigate/{camera}/detect/set"
-    detect_state_topic: str = "frigate/{camera}/detect/state"
-    enabled_topic: str = "frigate/{camera}/enabled/set"
-    enabled_state_topic: str = "frigate/{camera}/enabled/state"
-    base_topic: str = "greenloc"
-    discovery_prefix: str = "homeassistant"
-    camera_label: str = "person"
-    node_ap: dict[str, str] = field(default_factory=dict)
-    camera_sensor: dict[str, str] = field(default_factory=dict)
-    pir_sensor: dict[str, str] = field(default_factory=dict)
-    door_sensor: dict[str, str] = field(default_factory=dict)
-    occupancy_sensor: dict[str, str] = field(default_factory=dict)
-    camera_zones: dict[str, dict[str, str]] = field(default_factory=dict)
-    devices: tuple[str, ...] = ()
-    max_devices: int = 256
-    pir_hit_prob: float | None = None
-    door_hold_seconds: float = 10.0
-    max_clock_jump_seconds: float = 3600.0
-    stats_seconds: float = 10.0
-    silence_warning_seconds: float = 900.0
-    exclude: tuple[str, ...] = ()
-    safe_state: dict[str, str] = field(default_factory=dict)
-    safe_when_away: bool = True
-    lag_windows: int = 5
-    away_seconds: float = 30.0
-    forget_seconds: float = 3600.0
-    announce_nodes: int = 2
-    announce_readings: int = 3
-    announce_seconds: float = 5.0
-    teach_seconds: float = 10.0
-    teach_per_minute: int = 6
-    confirm_seconds: float = 5.0
-    confirm_tries: int = 3
+    rss_topic: Annotated[str, Key(str, Topic(("device", "node")), "RSS topic")] = \
+        "espresense/devices/{device}/{node}"
+    camera_topic: Annotated[str, Key(str, Topic(), "Frigate's events")] = "frigate/events"
+    pir_topic: Annotated[str, Key(str, Topic(("sensor",)), "one PIR's state")] = \
+        "home/pir/{sensor}"
+    door_topic: Annotated[str, Key(str, Topic(("sensor",)), "one door contact")] = \
+        "zigbee2mqtt/{sensor}"
+    occupancy_topic: Annotated[str, Key(str, Topic(("sensor",)), "one Zigbee2MQTT motion "
+                                        "sensor")] = "zigbee2mqtt/{sensor}"
+    clock_topic: Annotated[str, Key(str, Topic(), "a replay's clock ticks")] = \
+        "greenloc/clock"
+    detect_topic: Annotated[str, Key(str, Topic(("camera",)), "switches a camera's "
+                                     "detector")] = "frigate/{camera}/detect/set"
+    detect_state_topic: Annotated[str, Key(str, Topic(("camera",)), "where Frigate confirms "
+                                           "it")] = "frigate/{camera}/detect/state"
+    enabled_topic: Annotated[str, Key(str, Topic(("camera",)), "switches a whole Frigate "
+                                      "camera")] = "frigate/{camera}/enabled/set"
+    enabled_state_topic: Annotated[str, Key(str, Topic(("camera",)), "where Frigate "
+                                            "confirms it")] = "frigate/{camera}/enabled/state"
+    base_topic: Annotated[str, Key(str, Topic(), "prefix of everything the service "
+                                   "publishes")] = "greenloc"
+    discovery_prefix: Annotated[str, Key(str, Topic(), "Home Assistant's discovery "
+                                         "prefix")] = "homeassistant"
+    camera_label: Annotated[str, Key(str, Label(), "the Frigate label of a person")] = \
+        "person"
+    node_ap: Annotated[dict[str, str], Key(dict, NameMap(), "node -> access point")] = \
+        field(default_factory=dict)
+    camera_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "Frigate camera -> hard "
+                                                 "oracle")] = field(default_factory=dict)
+    pir_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "PIR -> weak oracle of "
+                                              "sensor pir")] = field(default_factory=dict)
+    door_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "door contact -> weak "
+                                               "oracle of sensor door")] = \
+        field(default_factory=dict)
+    occupancy_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "Zigbee2MQTT motion "
+                                                    "sensor -> weak oracle of sensor "
+                                                    "pir")] = field(default_factory=dict)
+    camera_zones: Annotated[dict[str, dict[str, str]], Key(dict, ZoneMaps(), "Frigate "
+                                                           "camera -> {zone -> hard "
+                                                           "oracle}")] = \
+        field(default_factory=dict)
+    devices: Annotated[tuple[str, ...], Key(str, Patterns(), "device ids or patterns")] = ()
+    max_devices: Annotated[int, Key(int, Within(1, 10_000, whole=True), "most devices "
+                                    "tracked")] = 256
+    pir_hit_prob: Annotated[float | None, Key(float, OpenUnit(), "the weak sensors' hit "
+                                              "probability (none: the model's table)",
+                                              optional=True)] = None
+    door_hold_seconds: Annotated[float, Key(float, Within(0.001, 3_600.0), "a door's "
+                                            "hold")] = 10.0
+    max_clock_jump_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S),
+                                                 "largest jump of the payload clock")] = \
+        3600.0
+    stats_seconds: Annotated[float, Key(float, Within(0.1, _DAY_S), "how often the counters "
+                                        "are published")] = 10.0
+    silence_warning_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S),
+                                                  "a topic's silence before a "
+                                                  "warning")] = 900.0
+    exclude: Annotated[tuple[str, ...], Key(str, OracleNames(), "hard oracles never "
+                                            "switched")] = ()
+    safe_state: Annotated[dict[str, str], Key(dict, States(), "hard oracle -> its switch's "
+                                              "state on stop")] = field(default_factory=dict)
+    safe_when_away: Annotated[bool, Key(bool, Flag(), "the safe states while no device is "
+                                        "present")] = True
+    lag_windows: Annotated[int, Key(int, Within(0, 600, whole=True), "windows the published "
+                                    "estimate is late")] = 5
+    away_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S), "a device not heard "
+                                       "for this long is away")] = 30.0
+    forget_seconds: Annotated[float, Key(float, Within(0.001, 365 * _DAY_S), "a device not "
+                                         "heard for this long is forgotten")] = 3600.0
+    announce_nodes: Annotated[int, Key(int, Within(1, 1_000, whole=True), "access points "
+                                       "that announce a device")] = 2
+    announce_readings: Annotated[int, Key(int, Within(1, 100_000, whole=True), "readings "
+                                          "that announce a device")] = 3
+    announce_seconds: Annotated[float, Key(float, Within(0.001, 3_600.0), "the span of an "
+                                           "announcement")] = 5.0
+    teach_seconds: Annotated[float, Key(float, Within(0.001, _DAY_S), "span of a correction "
+                                        "that gives none")] = 10.0
+    teach_per_minute: Annotated[int, Key(int, Within(1, 600, whole=True), "most corrections "
+                                         "per device a minute")] = 6
+    confirm_seconds: Annotated[float, Key(float, Within(0.1, 3_600.0), "time a switch has "
+                                          "to confirm a command")] = 5.0
+    confirm_tries: Annotated[int, Key(int, Within(1, 100, whole=True), "commands sent before "
+                                      "a switch is unconfirmed")] = 3
 
     def topic(self, *parts: str) -> str:
         """``<base_topic>/<part>/...``."""
         return "/".join((self.base_topic, *parts))
 
 
-_KEYS = tuple(LiveConfig.__dataclass_fields__)
-_TEMPLATES = {"rss_topic": ("device", "node"), "pir_topic": ("sensor",),
-              "door_topic": ("sensor",), "occupancy_topic": ("sensor",),
-              "detect_topic": ("camera",), "detect_state_topic": ("camera",),
-              "enabled_topic": ("camera",), "enabled_state_topic": ("camera",),
-              "camera_topic": (), "clock_topic": (),
-              "base_topic": (), "discovery_prefix": ()}
-
-
-def check_topic_name(value: str, what: str) -> str:
-    """A topic name (or one level of it) without MQTT wildcards."""
-    if not isinstance(value, str) or not value or TOPIC_WILDCARDS.search(value):
-        raise GreenlocError(f"{what} must be a non-empty MQTT topic without '+', '#' or NUL, "
-                            f"got {value!r}")
-    return value
-
-
-def _template(key: str, value: object, where: str) -> str:
-    text = check_topic_name(value, f"{where}: {key}")  # type: ignore[arg-type]
-    wanted = _TEMPLATES[key]
-    levels = text.split("/")
-    for name in wanted:
-        if levels.count("{" + name + "}") != 1:
-            raise GreenlocError(f"{where}: {key} {text!r} must hold {{{name}}} once, as a "
-                                "whole topic level")
-    stray = [lv for lv in levels if ("{" in lv or "}" in lv)
-             and lv.strip("{}") not in wanted]
-    if stray:
-        raise GreenlocError(f"{where}: {key} {text!r}: unknown placeholder {stray[0]!r}; "
-                            f"it may hold {', '.join('{' + n + '}' for n in wanted) or 'none'}")
-    return text
-
-
-def _name_map(key: str, value: object, known: tuple[str, ...], what: str,
-              where: str) -> dict[str, str]:
-    if not isinstance(value, Mapping):
-        raise GreenlocError(f"{where}: {key} must be a table of names, got {value!r}")
-    out: dict[str, str] = {}
-    for name, target in value.items():
-        check_topic_name(name, f"{where}: {key} key")
-        if "/" in name:
-            raise GreenlocError(f"{where}: {key}: {name!r} must be one topic level (no '/')")
-        if target not in known:
-            raise GreenlocError(f"{where}: {key}: {name!r} maps to {target!r}, which is not "
-                                f"{what} of the deployment ({', '.join(known) or 'none'})")
-        out[str(name)] = str(target)
-    return out
-
-
-_DAY_S = 86_400.0
 NUMBER_RANGES: dict[str, tuple[float, float]] = {
-    "max_devices": (1, 10_000), "confirm_tries": (1, 100), "teach_per_minute": (1, 600),
-    "announce_nodes": (1, 1_000), "announce_readings": (1, 100_000), "lag_windows": (0, 600),
-    "confirm_seconds": (0.1, 3_600.0), "stats_seconds": (0.1, _DAY_S),
-    "door_hold_seconds": (0.001, 3_600.0), "teach_seconds": (0.001, _DAY_S),
-    "announce_seconds": (0.001, 3_600.0), "max_clock_jump_seconds": (0.001, 30 * _DAY_S),
-    "silence_warning_seconds": (0.001, 30 * _DAY_S), "away_seconds": (0.001, 30 * _DAY_S),
-    "forget_seconds": (0.001, 365 * _DAY_S)}
+    name: (key.range.low, key.range.high) for name, key in flat_keys(LiveConfig).items()
+    if isinstance(key.range, Within)}
 """The bounds of every ``[live]`` number (counts; seconds): the work stays finite."""
-
-
-def _number(key: str, value: object, where: str, *, integer: bool = False) -> float:
-    lo, hi = NUMBER_RANGES[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) \
-            or not lo <= value <= hi:  # NaN fails both
-        raise GreenlocError(f"{where}: {key} must be a number in [{lo:g}, {hi:g}], got "
-                            f"{value!r}")
-    if integer and not float(value).is_integer():
-        raise GreenlocError(f"{where}: {key} must be a whole number, got {value!r}")
-    return float(value)
 
 
 def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = None
                 ) -> LiveConfig:
-    """Check the deployment's ``[live]`` table and build its :class:`LiveConfig`;
-    errors name ``source`` (the deployment's file), else the deployment."""
+    """Check the deployment's ``[live]`` table and build its :class:`LiveConfig` (each
+    key by its own :class:`~greenloc.settings.Key`, then the names against the
+    deployment); errors name ``source`` (the deployment's file), else the deployment."""
     table: dict[str, Any] = dict(deployment.live)
     where = (f"{source}: [live]" if source is not None
              else f"deployment {deployment.name!r}: [live]")
-    unknown = sorted(set(table) - set(_KEYS))
-    if unknown:
-        raise GreenlocError(f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: "
-                            f"{', '.join(_KEYS)}")
-    values: dict[str, Any] = {}
-    for key in _TEMPLATES:
-        if key in table:
-            values[key] = _template(key, table[key], where)
-    if "camera_label" in table:
-        if not isinstance(table["camera_label"], str) or not table["camera_label"]:
-            raise GreenlocError(f"{where}: camera_label must be a non-empty string")
-        values["camera_label"] = table["camera_label"]
-    for key, known, what in (("node_ap", deployment.ap_names, "an access point"),
-                             ("camera_sensor", oracle_names(deployment, CAMERA),
-                              "a hard oracle (camera)"),
-                             ("pir_sensor", oracle_names(deployment, PIR),
-                              "a weak oracle of sensor 'pir'"),
-                             ("door_sensor", oracle_names(deployment, DOOR),
-                              "a weak oracle of sensor 'door'"),
-                             ("occupancy_sensor", oracle_names(deployment, PIR),
-                              "a weak oracle of sensor 'pir'")):
-        if key in table:
-            values[key] = _name_map(key, table[key], known, what, where)
-    if "camera_zones" in table:
-        zones = table["camera_zones"]
-        if not isinstance(zones, Mapping):
-            raise GreenlocError(f"{where}: camera_zones must be a table of cameras, each a "
-                                f"table of zone = hard oracle, got {zones!r}")
-        values["camera_zones"] = {}
-        targets: list[str] = []
-        for camera, zone_map in zones.items():
-            check_topic_name(camera, f"{where}: camera_zones key")
-            if "/" in camera:
-                raise GreenlocError(f"{where}: camera_zones: {camera!r} must be one topic "
-                                    "level (no '/')")
-            values["camera_zones"][str(camera)] = _name_map(
-                f"camera_zones.{camera}", zone_map, oracle_names(deployment, CAMERA),
-                "a hard oracle (camera)", where)
-            targets += values["camera_zones"][str(camera)].values()
-        twice = sorted({t for t in targets if targets.count(t) > 1})
-        if twice:
-            raise GreenlocError(f"{where}: camera_zones: {', '.join(twice)} named for more "
-                                "than one zone")
-    if "devices" in table:
-        devices = table["devices"]
-        if not isinstance(devices, list) or not all(isinstance(d, str) for d in devices):
-            raise GreenlocError(f"{where}: devices must be a list of device ids or patterns")
-        values["devices"] = tuple(check_device_pattern(d) for d in devices)
-    for key in ("max_devices", "confirm_tries", "teach_per_minute", "announce_nodes",
-                "announce_readings", "lag_windows"):
-        if key in table:
-            values[key] = int(_number(key, table[key], where, integer=True))
-    if "pir_hit_prob" in table:
-        p = table["pir_hit_prob"]
-        if isinstance(p, bool) or not isinstance(p, int | float) or not 0.0 < p < 1.0:
-            raise GreenlocError(f"{where}: pir_hit_prob must be in (0, 1), got {p!r}")
-        values["pir_hit_prob"] = float(p)
-    for key in ("max_clock_jump_seconds", "stats_seconds", "door_hold_seconds",
-                "silence_warning_seconds", "away_seconds", "forget_seconds",
-                "teach_seconds", "confirm_seconds", "announce_seconds"):
-        if key in table:
-            values[key] = _number(key, table[key], where)
     hard = oracle_names(deployment, CAMERA)
     if "exclude" in table:
         names = table["exclude"]
@@ -349,20 +453,15 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
             raise GreenlocError(f"{where}: exclude must be a list of hard oracles (cameras) "
                                 f"of the deployment ({', '.join(hard) or 'none'}), got "
                                 f"{names!r}")
-        values["exclude"] = tuple(str(n) for n in names)
-    if "safe_when_away" in table:
-        if not isinstance(table["safe_when_away"], bool):
-            raise GreenlocError(f"{where}: safe_when_away must be true or false, got "
-                                f"{table['safe_when_away']!r}")
-        values["safe_when_away"] = table["safe_when_away"]
     if "safe_state" in table:
         states = table["safe_state"]
         if not isinstance(states, Mapping) or any(
                 k not in hard or v not in SAFE_STATES for k, v in states.items()):
             raise GreenlocError(f"{where}: safe_state must be a table of hard oracle = "
                                 f"{' | '.join(repr(v) for v in SAFE_STATES)}, got {states!r}")
-        values["safe_state"] = {str(k): str(v) for k, v in states.items()}
-    config = LiveConfig(**values)
+    config, _ = read(LiveConfig, [(table, where)], parse=False)
+    config = replace(config, devices=tuple(check_device_pattern(d) for d in config.devices))
+    _check_maps(config, deployment, where)
     if config.forget_seconds < config.away_seconds:
         raise GreenlocError(f"{where}: forget_seconds ({config.forget_seconds:g}) must be at "
                             f"least away_seconds ({config.away_seconds:g})")
@@ -373,6 +472,32 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
     _check_oracles(deployment, where)
     _check_names(config, deployment, where)
     return config
+
+
+def _check_maps(config: LiveConfig, deployment: Deployment, where: str) -> None:
+    """Every name map's values name oracles (or access points) of the deployment, and no
+    hard oracle is two cameras' zone."""
+    pir, cameras = oracle_names(deployment, PIR), oracle_names(deployment, CAMERA)
+    maps = [("node_ap", config.node_ap, deployment.ap_names, "an access point"),
+            ("camera_sensor", config.camera_sensor, cameras, "a hard oracle (camera)"),
+            ("pir_sensor", config.pir_sensor, pir, "a weak oracle of sensor 'pir'"),
+            ("door_sensor", config.door_sensor, oracle_names(deployment, DOOR),
+             "a weak oracle of sensor 'door'"),
+            ("occupancy_sensor", config.occupancy_sensor, pir,
+             "a weak oracle of sensor 'pir'")]
+    maps += [(f"camera_zones.{camera}", zones, cameras, "a hard oracle (camera)")
+             for camera, zones in config.camera_zones.items()]
+    for key, mapping, known, what in maps:
+        for name, target in mapping.items():
+            if target not in known:
+                raise GreenlocError(f"{where}: {key}: {name!r} maps to {target!r}, which is "
+                                    f"not {what} of the deployment "
+                                    f"({', '.join(known) or 'none'})")
+    targets = [o for zones in config.camera_zones.values() for o in zones.values()]
+    twice = sorted({t for t in targets if targets.count(t) > 1})
+    if twice:
+        raise GreenlocError(f"{where}: camera_zones: {', '.join(twice)} named for more "
+                            "than one zone")
 
 
 def _check_oracles(deployment: Deployment, where: str) -> None:
