@@ -17,7 +17,7 @@ from paho.mqtt.enums import CallbackAPIVersion
 
 from greenloc.live.checkpoint import DEVICES_DIR, safe_name
 from greenloc.live.config import live_config
-from greenloc.live.device import WindowEstimate
+from greenloc.live.estimate import WindowEstimate
 from greenloc.live.forget import device_of
 from greenloc.live.publishers import Discovery, Estimates
 from tests.live import synth

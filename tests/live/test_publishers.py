@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from greenloc.live.checkpoint import CheckpointWriter, StateDir
 from greenloc.live.config import LiveConfig, live_config
-from greenloc.live.device import WindowEstimate
+from greenloc.live.estimate import WindowEstimate
 from greenloc.live.publishers import (
     Counters,
     Discovery,

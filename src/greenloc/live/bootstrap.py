@@ -39,8 +39,11 @@ from greenloc.atomic import write_with
 from greenloc.controller import S1, Settings, warm_up
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment
-from greenloc.live.device import DeviceTrack, WindowEstimate
-from greenloc.live.tracking import Sink, Tracking
+from greenloc.live.corrections import Corrections
+from greenloc.live.device import DeviceTrack
+from greenloc.live.estimate import WindowEstimate
+from greenloc.live.sink import Sink
+from greenloc.live.tracking import Tracking
 from greenloc.live.windowing import OracleTracker, PlayData, PlayGrid, RssSums, assemble_play
 from greenloc.localiser import AdaptiveLocaliser, ModelFolder
 from greenloc.localiser.bootstrap import (
@@ -143,8 +146,7 @@ class BootstrapTrack(DeviceTrack):
         """A bootstrap play was booked (by any device: the home's energy is booked once)."""
         self.sums = RssSums(play_windows, n_aps)
         self.closing: RssSums | None = None
-        self.live: list[WindowEstimate] = []
-        self.corrections: list[tuple[float, float, int]] = []
+        self.corrections = Corrections()
         self.evidence = evidence
         self.prior = prior
         self.assemble: Callable[[int], PlayData] | None = None
@@ -156,17 +158,21 @@ class BootstrapTrack(DeviceTrack):
         """No play localised yet."""
         return 0
 
+    def skip_to(self, play: int) -> None:
+        """Go on from ``play`` (no live estimate of a model to forget)."""
+        self.next_play = self.open_play = play
+        self.sums = RssSums(*self.sums.total.shape)
+        self.closing = None
+
     def close_window(self, window: int, start_s: float, end_s: float,
                      lag_windows: int = 0) -> list[WindowEstimate]:
         """The window's estimate without a model: the location a hard oracle or a
         correction gives in it, else the prior's (:class:`PriorFilter`, which carries
         on from play to play)."""
-        if window == 0:
-            self.live = []
         hard, weak = NO_LABEL, NO_LABEL
         if self.assemble is not None:
             data = self.assemble(self.open_play * self.sums.total.shape[0] + window)
-            taught = int(self.taught(data)[0])
+            taught = int(self.corrections.of_play(data)[0])
             hard = taught if taught != NO_LABEL else int(data.oracle_states[0])
             weak = int(data.weak_states[0])
         loc, prob, probs, source = self.prior.step(self.sums.window_mean(window), weak, hard)
@@ -176,7 +182,7 @@ class BootstrapTrack(DeviceTrack):
                    locations: tuple[str, ...]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         """The waiting play into the evidence; its record (with ``booking``, the device's
         share of the home's energy; no per-window rows)."""
-        taught = self.take_corrections(data)
+        taught = self.corrections.take(data)
         hard = with_corrections(data.oracle_states, taught)
         before = self.evidence.counts.copy()
         self.evidence.add(self.device, data.rss_dbm, hard, data.weak_states)

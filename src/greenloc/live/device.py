@@ -9,46 +9,28 @@ then ``s_{t+1} = a_t`` and the controller picks ``a_{t+1}`` and learns
 :meth:`greenloc.controller.ControllerSettings.make_controller`, seeded as a batch
 run with the same seed.
 
-A user's corrections (:meth:`DeviceTrack.teach`) are hard labels for the windows
-their span overlaps, handed to the play's :func:`~greenloc.controller.sensing_step`
-as its own input, by the rule ``greenloc run`` follows for ``corrections.csv``: in
-S1 they take the place of the cameras' labels there (``e(t)`` and the update use
-them as a camera's), in S2 the play stays an S2 play (RSS only, no ``e(t)``) and the
-update learns from the corrected windows alone: a correction costs no oracle energy.
+A user's corrections (:class:`~greenloc.live.corrections.Corrections`) are hard
+labels for the windows their span overlaps, handed to the play's
+:func:`~greenloc.controller.sensing_step` as its own input, by the rule ``greenloc
+run`` follows for ``corrections.csv``: in S1 they take the place of the cameras'
+labels there (``e(t)`` and the update use them as a camera's), in S2 the play stays an
+S2 play (RSS only, no ``e(t)``) and the update learns from the corrected windows
+alone: a correction costs no oracle energy. Its live estimate is a
+:class:`~greenloc.live.estimate.LiveEstimate`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
-from numpy.typing import NDArray
 
 from greenloc.agents import TabularAgent
 from greenloc.controller import MODE_NAMES, S1, Controller, ControllerSettings, sensing_step
 from greenloc.errors import GreenlocError
-from greenloc.home.windows import Windows, interval_counts
+from greenloc.live.corrections import Corrections
+from greenloc.live.estimate import LiveEstimate, WindowEstimate
 from greenloc.live.windowing import PlayData, RssSums
-from greenloc.localiser import AdaptiveLocaliser, LocaliserState, OnlineEstimate
-from greenloc.observations import NO_LABEL
-
-
-@dataclass
-class WindowEstimate:
-    """The live estimate of one window."""
-
-    play: int
-    window: int
-    time_s: float
-    location: int
-    probability: float
-    probabilities: NDArray[np.float64] | None = None
-    """The whole filtering distribution over the locations (None: not kept)."""
-    source: str | None = None
-    """During the bootstrap, where it comes from: ``"oracle"`` (a hard oracle or a
-    correction places the person) or ``"prior"`` (:mod:`greenloc.localiser.prior`)."""
+from greenloc.localiser import AdaptiveLocaliser, LocaliserState
 
 
 class DeviceTrack:
@@ -93,15 +75,9 @@ class DeviceTrack:
         self.open_play = self.next_play
         self.sums = RssSums(play_windows, n_aps)
         self.closing: RssSums | None = None
-        self.online = OnlineEstimate(localiser)
-        self._starts: list[float] = []
-        """Start of each window of the open play closed so far."""
-        self._owed: list[WindowEstimate] = []
-        """The last play's last windows, smoothed on the whole play, published one per
-        window of the next play."""
-        self.live: list[WindowEstimate] = []
-        self.corrections: list[tuple[float, float, int]] = []
-        """The user's corrections not yet learned: (start, end, location), oldest first."""
+        self.estimate = LiveEstimate(localiser)
+        self.corrections = Corrections()
+        """The user's corrections not yet learned."""
 
     @classmethod
     def new(cls, device: str, initial: AdaptiveLocaliser, settings: ControllerSettings,
@@ -160,98 +136,19 @@ class DeviceTrack:
 
     def close_window(self, window: int, start_s: float, end_s: float,
                      lag_windows: int = 0) -> list[WindowEstimate]:
-        """The live estimate due once window ``window`` (``[start_s, end_s)``) of the open
+        """The live estimates due once window ``window`` (``[start_s, end_s)``) of the open
         play is over, from the model as it stands (a play still waiting in ``closing`` is
-        processed first): with a lag of ``L`` windows, the estimate of the window ``L``
-        windows back, smoothed on the windows up to this one; one per window, always
-        ``L`` windows late (a play's last ``L`` windows are smoothed on the whole play at
-        its end and published during the next play's first ``L`` windows); none in the
-        device's first ``L`` windows.
-
-        The user's corrections are known locations: a corrected window's estimate is its
-        corrected location (p = 1) and the estimates around it carry on from it; a
-        correction of windows already folded in folds the play in again with it. So the
-        estimate published at the end of the window a correction arrives in is the
-        corrected location: the lagged window's, when the correction's span reaches back
-        to it, else the corrected window's own (the older estimates still owed are then
-        dropped: they would show the room the user corrected)."""
-        if window == 0:
-            if self.online.lag_windows != lag_windows:
-                self.online = OnlineEstimate(self.localiser, lag_windows)
-            self.online.reset()
-            self._starts = []
-        if len(self._starts) != window:  # the play's first windows not closed here (resumed)
-            width_s = end_s - start_s
-            self._starts = [start_s - (window - k) * width_s for k in range(window)]
-        self._starts.append(start_s)
-        known = self._known(end_s)
-        due = [self._estimate(k, p) for k, p in
-               self.online.step(self.sums.window_mean, [_state(s) for s in known])]
-        if due and known[due[0].window] == NO_LABEL and known[-1] != NO_LABEL:
-            due = []  # the lagged window is not corrected, this one is: show it now
-        if known[-1] != NO_LABEL and not due:
-            self._owed = []
-            due = [self._estimate(window, np.eye(len(self.localiser.coords_m))[known[-1]])]
-        if window == self.sums.total.shape[0] - 1:  # the rest, in the next play's windows
-            self._owed = [self._estimate(k, p) for k, p in self.online.flush()]
-            self.live.extend(self._owed)
-        elif self._owed:
-            due = [self._owed.pop(0), *due]
-        self.live.extend(e for e in due if e.play == self.open_play)
-        return due
-
-    def _estimate(self, window: int, posterior: NDArray[np.float64]) -> WindowEstimate:
-        best = int(posterior.argmax())
-        return WindowEstimate(self.open_play, window, self._starts[window], best,
-                              float(posterior[best]), posterior)
-
-    def _known(self, end_s: float) -> list[int]:
-        """The corrections' location of each window of the open play closed so far, the
-        last ending at ``end_s``: :meth:`taught`'s rule, the one the play learns by."""
-        if not self.corrections:
-            return [NO_LABEL] * len(self._starts)
-        n = len(self._starts)
-        width_s = (end_s - self._starts[0]) / n
-        return self._corrected(Windows(t0_s=self._starts[0], width_s=width_s, n=n)).tolist()
-
-    def teach(self, start_s: float, end_s: float, location: int) -> None:
-        """A correction: the wearer was at ``location`` from ``start_s`` to ``end_s`` (a
-        later correction wins where spans overlap)."""
-        self.corrections.append((start_s, end_s, location))
-
-    def taught(self, data: PlayData) -> NDArray[np.int64]:
-        """(W,) the corrections' location per window of the play (``NO_LABEL`` where
-        none), by the hard oracles' rule: every window a span overlaps."""
-        n = data.window_starts.shape[0]
-        return self._corrected(Windows(t0_s=data.start_s,
-                                       width_s=(data.end_s - data.start_s) / n, n=n))
-
-    def _corrected(self, win: Windows) -> NDArray[np.int64]:
-        """(W,) the corrections' location per window of ``win`` (``NO_LABEL`` where
-        none; a later correction wins): every window a span overlaps."""
-        labels = np.full(win.n, NO_LABEL, dtype=np.int64)
-        for start, end, location in self.corrections:
-            if end <= win.t0_s or start >= win.end_s:
-                continue
-            hit = interval_counts(win, np.array([max(start, win.t0_s)]),
-                                  np.array([min(end, win.end_s)])) > 0
-            labels[hit] = location
-        return labels
-
-    def take_corrections(self, data: PlayData) -> NDArray[np.int64]:
-        """The corrections' labels of the play being closed (:meth:`taught`); those that
-        end within it are then applied and forgotten."""
-        labels = self.taught(data)
-        self.corrections = [c for c in self.corrections if c[1] > data.end_s]
-        return labels
+        processed first), with a lag of ``lag_windows``
+        (:meth:`~greenloc.live.estimate.LiveEstimate.close_window`)."""
+        return self.estimate.close_window(self.open_play, window, start_s, end_s, lag_windows,
+                                          self.sums, self.corrections)
 
     def skip_to(self, play: int) -> None:
         """Go on from ``play``: the plays before it are lost (their messages are gone)."""
         self.next_play = self.open_play = play
         self.sums = RssSums(*self.sums.total.shape)
         self.closing = None
-        self.live = []
-        self._owed = []
+        self.estimate.drop()
 
     def end_play(self) -> None:
         """The open play is over: its readings wait in ``closing`` for :meth:`close_play`,
@@ -272,7 +169,7 @@ class DeviceTrack:
         state, action = self.mode, self.action
         step = sensing_step(self.localiser, data.rss_dbm, state=state, action=action,
                             oracle_states=data.oracle_states, weak_loglik=data.weak_loglik,
-                            corrected_states=self.take_corrections(data))
+                            corrected_states=self.corrections.take(data))
         next_action = self.controller.next_action(state, action, step.reward, step.next_state)
         outcome = step.outcome
         play_s = data.end_s - data.start_s
@@ -284,7 +181,7 @@ class DeviceTrack:
                   "oracle_seconds": oracle_s, "n_oracle_labels": outcome.n_oracle_labels,
                   "n_packets": data.n_packets, "play_seconds": play_s,
                   "n_taught": outcome.n_corrected_learned, **booking}
-        live = {e.window: e for e in self.live if e.play == self.next_play}
+        live = self.estimate.of_play(self.next_play)
         rows = []
         for w in range(outcome.predicted.shape[0]):
             est = live.get(w)
@@ -304,13 +201,13 @@ class DeviceTrack:
         self.plays_logged += 1
         self.next_play += 1
         self.closing = None
-        self.live = [e for e in self.live if e.play == self.next_play]
+        self.estimate.keep(self.next_play)
 
     def _away_play(self, data: PlayData, booking: dict[str, Any]) -> dict[str, Any]:
         """The record of a play without readings (its corrections are dropped: there is
         no RSS to learn them from); away until the next reading (unless one came in the
         open play already)."""
-        self.take_corrections(data)
+        self.corrections.take(data)
         record = self._idle_record("away", data.start_s, data.end_s, booking)
         self.away = self.away or self.sums.n_packets == 0
         self._next()
@@ -333,7 +230,3 @@ class DeviceTrack:
                 "n_oracle_labels": 0, "n_packets": 0, "play_seconds": end_s - start_s,
                 "n_taught": 0, **booking}
 
-
-def _state(location: int) -> int | None:
-    """A known location for the smoother (None: not known)."""
-    return None if location == NO_LABEL else location

@@ -208,4 +208,4 @@ class Intake:
         assert grid is not None
         start = max(message.start_s, grid.play_start(track.open_play))
         if start < message.end_s:
-            track.teach(start, message.end_s, message.location)
+            track.corrections.add(start, message.end_s, message.location)

@@ -1,6 +1,6 @@
 """The tracking core's results out: publications, switches, logs, checkpoints, journal.
 
-:class:`Outputs` is the core's :class:`~greenloc.live.tracking.Sink`: each result
+:class:`Outputs` is the core's :class:`~greenloc.live.sink.Sink`: each result
 (an estimate, a play processed, a new device, a new play) goes to the publishers,
 the switches, the device logs, the checkpoint writer and the journal, and, while the
 service bootstraps, to the bootstrap. While the journal is replayed on start
@@ -19,7 +19,8 @@ from greenloc.live.actuators import Booking, Switchboard
 from greenloc.live.bootstrap import Bootstrap, BootstrapTrack
 from greenloc.live.checkpoint import CheckpointWriter, DeviceLogs, StateDir
 from greenloc.live.config import LiveConfig
-from greenloc.live.device import DeviceTrack, WindowEstimate
+from greenloc.live.device import DeviceTrack
+from greenloc.live.estimate import WindowEstimate
 from greenloc.live.intake import SequenceGaps
 from greenloc.live.journal import Journal
 from greenloc.live.publishers import Counters, Discovery, Estimates, Presence, Publish, Status

@@ -22,7 +22,7 @@ import numpy as np
 from greenloc.home.deployment import Deployment
 from greenloc.live.checkpoint import CheckpointWriter, StateDir
 from greenloc.live.config import LiveConfig
-from greenloc.live.device import WindowEstimate
+from greenloc.live.estimate import WindowEstimate
 from greenloc.live.stats import Stats
 from greenloc.live.topics import Template
 

@@ -3,24 +3,22 @@
 :class:`Tracking` takes each checked message, folds it into the open windows and
 plays of its devices, and moves time: when the clock passes a window's end every
 device's live estimate is made, when it passes a play's end every device's play
-is processed (localiser, reward, controller). It knows no topic, no payload and
-no file: what it produces goes to a :class:`Sink` (the engine's publishers,
-logs, checkpoints and journal).
+is processed (localiser, reward, controller: :class:`~greenloc.live.playends.PlayEnds`).
+It knows no topic, no payload and no file: what it produces goes to a
+:class:`~greenloc.live.sink.Sink` (the engine's publishers, logs, checkpoints and
+journal).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
-from typing import Any, Protocol
+from typing import Any
 
 from numpy.typing import NDArray
 
 from greenloc.controller import ControllerSettings
-from greenloc.energy import deployment_energy_model
 from greenloc.home.deployment import Deployment
-from greenloc.live.actuators import Booking, share_energy
-from greenloc.live.device import DeviceTrack, WindowEstimate
+from greenloc.live.device import DeviceTrack
 from greenloc.live.messages import (
     Clock,
     ClockTick,
@@ -30,48 +28,10 @@ from greenloc.live.messages import (
     RssReading,
     WeakState,
 )
-from greenloc.live.windowing import OracleTracker, PlayGrid, assemble_play, grid_origin
+from greenloc.live.playends import PlayEnds
+from greenloc.live.sink import Sink
+from greenloc.live.windowing import OracleTracker, PlayGrid, grid_origin
 from greenloc.localiser import AdaptiveLocaliser
-
-
-class Sink(Protocol):
-    """Where the tracking core's results go."""
-
-    def grid_started(self, origin_s: float) -> None:
-        """The play grid begins at ``origin_s`` (the first reading's window)."""
-        ...
-
-    def device_added(self, device: str, play: int) -> None:
-        """A device first seen, from play ``play``."""
-        ...
-
-    def device_returned(self, device: str) -> None:
-        """A reading of a device that was away."""
-        ...
-
-    def estimate(self, track: DeviceTrack, estimates: list[WindowEstimate],
-                 end_s: float) -> None:
-        """A window of the device's open play ended at ``end_s``: the live estimates due
-        (none, one, or with a lag the play's last ones at its end)."""
-        ...
-
-    def play_started(self, play: int, header: dict[str, Any]) -> None:
-        """Messages from now on belong to play ``play`` (``header``: the state then)."""
-        ...
-
-    def play_closed(self, track: DeviceTrack, record: dict[str, Any],
-                    rows: list[dict[str, Any]]) -> None:
-        """A device's play was processed: its record and its per-window rows."""
-        ...
-
-    def plays_closed(self, play: int, records: list[dict[str, Any]]) -> None:
-        """Every device's play ``play`` was processed."""
-        ...
-
-    def book(self, play: int, start_s: float, end_s: float) -> Booking:
-        """What play ``play`` (``[start_s, end_s)``) is booked from: the oracles' time on as
-        their switches confirmed it, the messages lost and the switches unconfirmed."""
-        ...
 
 
 def _source(message: Message) -> str:
@@ -177,11 +137,7 @@ class Tracking:
         self.max_devices = max_devices
         self.times = TimeRules(clock, max_jump_s)
         self.sink = sink
-        self.energy = deployment_energy_model(deployment.oracles, len(deployment.ap_names))
-        if always_on:  # never switched: active all the time, never started
-            self.energy = replace(self.energy, oracles=tuple(
-                replace(s, standby_w=s.active_w, switch_on_j=0.0) if s.name in always_on
-                else s for s in self.energy.oracles))
+        self.ends = PlayEnds(deployment, sink, always_on)
         self.window_s = deployment.timing.window_seconds
         self.play_windows = deployment.timing.play_windows
         self.oracles = OracleTracker(deployment)
@@ -194,12 +150,6 @@ class Tracking:
         self.lag_windows = 0
         """The live estimates' fixed lag (``[live] lag_windows``)."""
         self._due: list[int] = []
-        self._records: list[dict[str, Any]] = []
-        """Records of the due play's devices processed so far (a play end's work may be
-        spread over several calls of :meth:`process_due`)."""
-        self._shares: tuple[int, dict[str, dict[str, Any]]] | None = None
-        """The due play and each of its devices' share of its energy (booked once, when
-        its first device is processed)."""
 
     # ------------------------------------------------------------ state
     def header(self) -> dict[str, Any]:
@@ -317,16 +267,7 @@ class Tracking:
             self.next_window += 1
         self.process_due()
         first, play = gap_start // self.play_windows, current // self.play_windows
-        start, end = self.grid.play_start(first), self.grid.play_start(play)
-        booking = self.sink.book(first, start, end)
-        shares = share_energy(self.energy, end - start, booking, list(self.tracks), [],
-                              False)
-        records = []
-        for track in self.tracks.values():
-            record = track.gap_record(start, end, shares[track.device])
-            track.skip_to(play)
-            self.sink.play_closed(track, record, [])
-            records.append(record)
+        records = self.ends.gap(first, play, self.tracks, self.grid)
         self._skip_to(play * self.play_windows)
         self.sink.plays_closed(play - 1, records)
 
@@ -381,39 +322,5 @@ class Tracking:
 
     def _close_play(self, play: int, deadline: float | None) -> bool:
         assert self.grid is not None
-        if self._shares is None or self._shares[0] != play:
-            self._shares = (play, self._book(play))
-        shares = self._shares[1]
-        done_now = 0
-        for track in list(self.tracks.values()):
-            if track.closing is None or track.next_play != play:
-                continue
-            if deadline is not None and done_now and time.monotonic() >= deadline:
-                return False
-            done_now += 1
-            data = assemble_play(self.deployment, self.grid, play, track.closing,
-                                 self.oracles, self.weak_table)
-            record, rows = track.close_play(data, shares[track.device],
-                                            self.deployment.locations)
-            self.sink.play_closed(track, record, rows)
-            self._records.append(record)
-        records, self._records = self._records, []
-        self._shares = None
-        self.oracles.prune(self.grid.play_start(play + 1))
-        self.sink.plays_closed(play, records)
-        return True
-
-    def _book(self, play: int) -> dict[str, dict[str, Any]]:
-        """Each device's share of the home's energy in ``play`` (:func:`share_energy`;
-        the home's first booked play is the first that any of its devices played)."""
-        assert self.grid is not None
-        players = [t for t in self.tracks.values()
-                   if t.closing is not None and t.next_play == play]
-        start, end = self.grid.play_start(play), self.grid.play_start(play + 1)
-        booking = self.sink.book(play, start, end)
-        # a device without readings in the play asked for nothing (it was away)
-        return share_energy(self.energy, end - start, booking, [t.device for t in players],
-                            [t.device for t in players
-                             if t.upcoming_on and t.closing is not None
-                             and t.closing.n_packets > 0],
-                            not any(t.played for t in self.tracks.values()))
+        return self.ends.close(play, self.tracks, self.grid, self.oracles, self.weak_table,
+                               deadline)
