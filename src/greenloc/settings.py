@@ -414,8 +414,10 @@ def _folded(cls: type, kwargs: dict[str, Any]) -> dict[str, Any]:
     ``SimulationConfig(seed=3)`` holds ``ControllerSettings(seed=3)``."""
     out = dict(kwargs)
     for name, _, model, composed in _parts(cls):
+        if model is None:
+            continue
         inner = {k: out.pop(k) for k in list(out)
-                 if model is not None and k in flat_keys(model) and k not in composed.hidden}
+                 if k in flat_keys(model) and k not in composed.hidden}
         if inner:
             fields = cls.__pydantic_fields__  # type: ignore[attr-defined]
             held: Any = out.get(name, fields[name].default)
@@ -430,6 +432,12 @@ def _is_model(kind: Any) -> bool:
 def _parts(cls: type) -> list[tuple[str, Key | None, type | None, Composed]]:
     """(name, key, composed model, its composition) of each field, in declaration
     order."""
+    if cls not in _PARTS:
+        _PARTS[cls] = _field_parts(cls)
+    return _PARTS[cls]
+
+
+def _field_parts(cls: type) -> list[tuple[str, Key | None, type | None, Composed]]:
     out = []
     for name, info in cls.__pydantic_fields__.items():  # type: ignore[attr-defined]
         key = next((m for m in info.metadata if isinstance(m, Key)), None)
@@ -439,6 +447,7 @@ def _parts(cls: type) -> list[tuple[str, Key | None, type | None, Composed]]:
     return out
 
 
+_PARTS: dict[type, list[tuple[str, Key | None, type | None, Composed]]] = {}
 _FLAT_KEYS: dict[type, dict[str, Key]] = {}
 _ADAPTERS: dict[type, pydantic.TypeAdapter[Any]] = {}
 
