@@ -393,16 +393,19 @@ _CONFIG = pydantic.ConfigDict(extra="forbid", arbitrary_types_allowed=True)
 @dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field,))
 def settings(cls: type[T]) -> type[T]:
     """A frozen pydantic dataclass of settings: each field's :class:`Key` checked when
-    one is built, a refusal raised as the key's :class:`GreenlocError`."""
+    one is built, a refusal raised as the key's :class:`GreenlocError` (after
+    ``<settings_table>: `` when the class names its table so)."""
     model = pydantic.dataclasses.dataclass(frozen=True, config=_CONFIG)(cls)
     init = model.__init__
+    table = getattr(model, "settings_table", None)
 
     @functools.wraps(init)
     def __init__(self: Any, *args: Any, **kwargs: Any) -> None:
         try:
             init(self, *args, **_folded(model, kwargs))
         except pydantic.ValidationError as exc:
-            raise validation_refusal(exc) from None
+            error = validation_refusal(exc)
+            raise (error if table is None else refusal(table, str(error))) from None
 
     model.__init__ = __init__  # type: ignore[method-assign]
     model.__greenloc_settings__ = True  # type: ignore[attr-defined]

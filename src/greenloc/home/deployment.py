@@ -18,7 +18,7 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import InitVar, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 import tomli_w
@@ -29,7 +29,7 @@ from greenloc.energy import ACTUATOR_TYPES
 from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
 from greenloc.errors import GreenlocError
 from greenloc.home.recording import House
-from greenloc.settings import Interval, Key
+from greenloc.settings import Interval, Key, flat_keys, settings
 
 FloatArray = NDArray[np.float64]
 
@@ -70,16 +70,6 @@ any sensor, far below an overflow of the energy sums."""
 
 
 # ----------------------------------------------------------------------------- timing
-
-TIMING_RANGES: dict[str, Key] = {
-    "window_seconds": Key(float, Interval(0.1, 600.0), "window length (one HMM step)"),
-    "play_seconds": Key(float, Interval(0.1, 86_400.0), "play length (one decision of the "
-                                                        "controller); a whole number of "
-                                                        "windows"),
-}
-"""Ranges of the window and play lengths (a deployment's ``[timing]`` and the studies'
-configs)."""
-
 
 def play_windows(play_seconds: float, window_seconds: float) -> int:
     """Windows per play: ``play_seconds / window_seconds``, which must be a whole
@@ -233,7 +223,7 @@ class Oracle:
         return self.kind == "hard"
 
 
-@dataclass(frozen=True)
+@settings
 class Timing:
     """Window and play lengths.
 
@@ -246,21 +236,26 @@ class Timing:
         number of windows.
     """
 
-    window_seconds: float = 1.0
-    play_seconds: float = 60.0
+    settings_table: ClassVar[str] = "timing"
+
+    window_seconds: Annotated[float, Key(float, Interval(0.1, 600.0),
+                                         "window length (one HMM step)")] = 1.0
+    play_seconds: Annotated[float, Key(float, Interval(0.1, 86_400.0), "play length (one "
+                                       "decision of the controller); a whole number of "
+                                       "windows")] = 60.0
 
     def __post_init__(self) -> None:
-        try:
-            for key, spec in TIMING_RANGES.items():
-                object.__setattr__(self, key, spec.check(key, getattr(self, key)))
-            play_windows(self.play_seconds, self.window_seconds)
-        except GreenlocError as exc:
-            raise GreenlocError(f"timing: {exc}") from None
+        play_windows(self.play_seconds, self.window_seconds)
 
     @property
     def play_windows(self) -> int:
         """Windows per play (:func:`play_windows`)."""
         return play_windows(self.play_seconds, self.window_seconds)
+
+
+TIMING_RANGES: dict[str, Key] = flat_keys(Timing)
+"""The window and play lengths' keys (a deployment's ``[timing]``, shared by the
+studies' configs)."""
 
 
 # ----------------------------------------------------------------------------- where
