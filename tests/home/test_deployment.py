@@ -356,8 +356,14 @@ BAD_ACTUATORS = [
      r"actuator 'frigate_detect' takes no other key"),
     ("a type that is no name", 'actuator = { type = 3 }', r"actuator needs a type \(a name\)"),
     ("a door contact on a plug", None, r"a door contact runs on its battery"),
+    ("a misspelt plug", 'actuator = "relay"',
+     r"actuator type must be one of .*\(or a switch preset 'tasmota', 'zigbee2mqtt'\), "
+     r"got 'relay'"),
+    ("a misspelt plug's table", 'actuator = { type = "relay", device = "p" }',
+     r"\(or a switch preset 'tasmota', 'zigbee2mqtt'\), got 'relay'"),
 ]
-"""The format's rules of an actuator; a switch's own keys are checked by the live service
+"""The format's rules of an actuator (a switch's name among them, so that every command
+refuses a misspelt plug); a switch's own keys are checked by the live service
 (tests/live/test_switches.py), with the same prefix."""
 
 
@@ -387,6 +393,12 @@ def test_an_actuator_is_what_energy_reads_and_a_switch_comes_with_its_table() ->
     kw = {"name": "x", "locations": ("a",), "coords_m": np.zeros((1, 3)), "ap_names": ("ap",)}
     with pytest.raises(GreenlocError, match="actuator type must be one of 'frigate_detect'"):
         Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="relay"),))
+    # a misspelt plug is no plug: refused by the format, so run and fit refuse it too
+    for switch in ("relay", {"type": "relay", "device": "p"}):
+        with pytest.raises(GreenlocError, match=r"\(or a switch preset 'tasmota', "
+                                                r"'zigbee2mqtt'\), got 'relay'"):
+            Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="switch",
+                                             switch=switch),))
     with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):
         Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="switch"),))
     with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):

@@ -53,11 +53,6 @@ SWITCH = ('actuator = { type = "switch", command_topic = "home/plug/set", payloa
           'payload_off = "0", state_topic = "home/plug", state_on = "on", state_off = "off", '
           'state_key = "power" }')
 BAD_SWITCHES = [
-    ("unknown type", 'actuator = "relay"', r"actuator type must be one of 'frigate_detect', "
-     r"'frigate_camera', 'switch', 'never'.* got 'relay'"),
-    ("unknown type in a table", 'actuator = { type = "relay" }',
-     r"actuator type must be one of .*\(or a switch preset 'tasmota', 'zigbee2mqtt'\), "
-     r"got 'relay'"),
     ("preset without device", 'actuator = "tasmota"', r"'tasmota' needs its device"),
     ("device with a slash", 'actuator = { type = "tasmota", device = "a/b" }',
      r"device must be the tasmota device's topic name"),
@@ -79,7 +74,8 @@ BAD_SWITCHES = [
 def test_a_bad_switch_names_the_file_the_oracle_and_the_key(tmp_path: Path, line: str,
                                                             pattern: str) -> None:
     path = write(tmp_path, TOML.replace("switch_on_j = 2.0\n", f"switch_on_j = 2.0\n{line}\n"))
-    dep = read_deployment(path)  # the format carries it: greenloc run books it as a plug
+    dep = read_deployment(path)  # the format carries it (a misspelt name it refuses itself:
+    # tests/home/test_deployment.py); greenloc run books it as a plug
     with pytest.raises(GreenlocError) as info:
         actuators(dep)
     message = str(info.value)
@@ -107,3 +103,13 @@ def test_a_switch_kept_on_loses_its_switch_not_the_file_in_messages(tmp_path: Pa
     assert kept.locate("oracles", 0, "actuator", "camera:kitchen") == \
         dep.locate("oracles", 0, "actuator", "camera:kitchen")
     assert kept.locate("oracles", 0).startswith(f"{path}: line ")
+
+
+def test_the_formats_preset_names_are_the_services_presets() -> None:
+    """The format refuses a switch of another name when the file is read; the service
+    expands exactly those names into topics."""
+    from greenloc.home.deployment import SWITCH_PRESET_NAMES
+    from greenloc.live.switches import SWITCH_PRESETS
+
+    assert set(SWITCH_PRESET_NAMES) == set(SWITCH_PRESETS)
+

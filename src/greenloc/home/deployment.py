@@ -105,6 +105,11 @@ NAMED_ACTUATORS = tuple(a for a in ACTUATOR_TYPES if a != "switch")
 """The actuators an oracle names alone (``actuator = "frigate_detect"``); any other is a
 switch (a plug), described by its table or a convention's name, which the live service
 reads (``greenloc.live.switches``)."""
+SWITCH_PRESET_NAMES = ("tasmota", "zigbee2mqtt")
+"""The firmware conventions a switch may be named by (``{ type = "tasmota", device = ...
+}``); the live service expands each into its MQTT topics (``greenloc.live.switches``).
+A switch of another name is refused when the file is read, by every command, so that
+no misspelt plug passes for one in ``run``'s energy."""
 
 
 def default_actuator(kind: str, sensor: str) -> str:
@@ -134,6 +139,11 @@ def check_actuator(actuator: str, switch: object, kind: str, sensor: str, where:
     if switch is not None and not isinstance(switch, str | dict):
         raise GreenlocError(f"{where}: a switch is described by a table or a convention's "
                             f"name, got {switch!r}")
+    name = switch.get("type") if isinstance(switch, dict) else switch
+    if switch is not None and name != "switch" and name not in SWITCH_PRESET_NAMES:
+        raise GreenlocError(f"{where}: actuator type must be one of "
+                            f"{', '.join(map(repr, ACTUATOR_TYPES))} (or a switch preset "
+                            f"{', '.join(map(repr, SWITCH_PRESET_NAMES))}), got {name!r}")
 
 
 def _actuator(value: object, where: str) -> tuple[str, str | dict[str, Any] | None]:

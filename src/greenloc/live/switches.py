@@ -16,7 +16,6 @@ import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
-from greenloc.energy import ACTUATOR_TYPES
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment, Oracle
 
@@ -33,7 +32,8 @@ SWITCH_PRESETS: dict[str, Callable[[str], dict[str, str]]] = {
         "payload_off": '{"state": "OFF"}', "state_topic": f"zigbee2mqtt/{device}",
         "state_on": "ON", "state_off": "OFF", "state_key": "state"},
 }
-"""MQTT switches by their firmware's conventions, from the device's topic name: a Tasmota
+"""MQTT switches by their firmware's conventions (the names the format accepts,
+:data:`greenloc.home.deployment.SWITCH_PRESET_NAMES`), from the device's topic name: a Tasmota
 plug (``cmnd/<device>/POWER`` with ``ON``/``OFF``, its state on ``stat/<device>/POWER``)
 and a Zigbee2MQTT plug (``zigbee2mqtt/<device>/set`` with ``{"state": "ON"}``, its state
 the ``state`` of the JSON on ``zigbee2mqtt/<device>``)."""
@@ -110,15 +110,13 @@ def actuator_of(oracle: Oracle, where: str) -> Actuator:
 
 
 def _switch(value: str | Mapping[str, object], where: str) -> Actuator:
-    """A switch as ``deployment.toml`` describes it: a convention's name (refused: it
-    needs its device), or a table."""
+    """A switch as ``deployment.toml`` describes it (its name already one the format
+    knows): a convention's name (refused: it needs its device), or a table."""
     if isinstance(value, str):
-        if value in SWITCH_PRESETS or value == "switch":
-            raise GreenlocError(f"{where}: {value!r} needs its device: write actuator = "
-                                f"{{ type = {value!r}, "
-                                + ("device = \"<plug>\" }" if value != "switch"
-                                   else ", ".join(f"{k} = ..." for k in SWITCH_KEYS) + " }"))
-        raise GreenlocError(_unknown_type(value, where))
+        raise GreenlocError(f"{where}: {value!r} needs its device: write actuator = "
+                            f"{{ type = {value!r}, "
+                            + ("device = \"<plug>\" }" if value != "switch"
+                               else ", ".join(f"{k} = ..." for k in SWITCH_KEYS) + " }"))
     table = dict(value)
     kind = str(table.pop("type"))
     if kind in SWITCH_PRESETS:
@@ -131,11 +129,6 @@ def _switch(value: str | Mapping[str, object], where: str) -> Actuator:
             raise GreenlocError(f"{where}: device must be the {kind} device's topic name (one "
                                 f"topic level), got {device!r}")
         return Actuator("switch", **SWITCH_PRESETS[kind](device))
-    if kind != "switch":
-        if table:
-            raise GreenlocError(f"{where}: actuator {kind!r} takes no other key, got "
-                                f"{', '.join(sorted(table))}")
-        raise GreenlocError(_unknown_type(kind, where))
     unknown = sorted(set(table) - set(SWITCH_KEYS))
     if unknown:
         raise GreenlocError(f"{where}: unknown key(s) {', '.join(unknown)}; a switch takes "
@@ -148,11 +141,6 @@ def _switch(value: str | Mapping[str, object], where: str) -> Actuator:
                                 f"{given!r}")
         values[key] = given
     return Actuator("switch", **values)
-
-
-def _unknown_type(kind: str, where: str) -> str:
-    return (f"{where}: actuator type must be one of {', '.join(map(repr, ACTUATOR_TYPES))} "
-            f"(or a switch preset {', '.join(map(repr, SWITCH_PRESETS))}), got {kind!r}")
 
 
 def _check_switch(actuator: Actuator, where: str) -> None:
