@@ -15,6 +15,7 @@ import pytest
 
 from greenloc.controller import KEY_ALIASES, ControllerTable
 from greenloc.experiments.config import ValidationConfig
+from greenloc.live.config import LiveConfig
 from greenloc.settings import markdown_table, replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,6 +25,7 @@ TABLES: dict[tuple[str, str], Callable[[], str]] = {
     ("docs/validation.md", "ValidationConfig"):
         lambda: markdown_table(ValidationConfig, notes=_OLD_NAMES),
     ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
+    ("docs/live.md", "live"): lambda: markdown_table(LiveConfig),
 }
 """(doc file, block name) -> the table the block holds."""
 

@@ -272,7 +272,10 @@ class Key:
 
     @property
     def type_text(self) -> str:
-        """The type as the docs show it (``int``, ``list of float``, ``table``)."""
+        """The type as the docs show it (``int``, ``list of float``, ``table``; a rule
+        that reads a list itself says so)."""
+        if hasattr(self.range, "type_text"):
+            return str(self.range.type_text)
         name = "table" if self.kind is dict else self.kind.__name__
         return f"list of {name}" if self.many else name
 

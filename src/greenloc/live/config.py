@@ -138,6 +138,8 @@ class ZoneMaps(_Shape):
 class Patterns(_Shape):
     """Device ids or ``fnmatch`` patterns (each checked by :func:`check_device_pattern`)."""
 
+    type_text = "list of str"
+
     def typed(self, name: str, value: Any) -> tuple[str, ...]:
         """The ids, or a refusal naming the key."""
         if not isinstance(value, list | tuple) or not all(isinstance(d, str) for d in value):
@@ -151,6 +153,8 @@ class Patterns(_Shape):
 
 class OracleNames(_Shape):
     """Names of oracles (the deployment's: :func:`live_config`)."""
+
+    type_text = "list of str"
 
     def typed(self, name: str, value: Any) -> tuple[str, ...]:
         """The names, or a refusal naming the key."""
@@ -175,7 +179,7 @@ class States(_Shape):
 
     def text(self, integer: bool) -> str:
         """The rule, in words."""
-        return f"a table of hard oracle = {' | '.join(SAFE_STATES)}"
+        return f"a table of hard oracle = {', '.join(SAFE_STATES[:-1])} or {SAFE_STATES[-1]}"
 
 
 @dataclass(frozen=True)
@@ -343,89 +347,139 @@ class LiveConfig:
         refused (``teach_flood``).
     """
 
-    rss_topic: Annotated[str, Key(str, Topic(("device", "node")), "RSS topic")] = \
+    rss_topic: Annotated[str, Key(
+        str, Topic(("device", "node")),
+        "RSS topic; `{device}` and `{node}` each a whole level")] = \
         "espresense/devices/{device}/{node}"
-    camera_topic: Annotated[str, Key(str, Topic(), "Frigate's events")] = "frigate/events"
-    pir_topic: Annotated[str, Key(str, Topic(("sensor",)), "one PIR's state")] = \
-        "home/pir/{sensor}"
-    door_topic: Annotated[str, Key(str, Topic(("sensor",)), "one door contact")] = \
-        "zigbee2mqtt/{sensor}"
-    occupancy_topic: Annotated[str, Key(str, Topic(("sensor",)), "one Zigbee2MQTT motion "
-                                        "sensor")] = "zigbee2mqtt/{sensor}"
-    clock_topic: Annotated[str, Key(str, Topic(), "a replay's clock ticks")] = \
-        "greenloc/clock"
-    detect_topic: Annotated[str, Key(str, Topic(("camera",)), "switches a camera's "
-                                     "detector")] = "frigate/{camera}/detect/set"
-    detect_state_topic: Annotated[str, Key(str, Topic(("camera",)), "where Frigate confirms "
-                                           "it")] = "frigate/{camera}/detect/state"
-    enabled_topic: Annotated[str, Key(str, Topic(("camera",)), "switches a whole Frigate "
-                                      "camera")] = "frigate/{camera}/enabled/set"
-    enabled_state_topic: Annotated[str, Key(str, Topic(("camera",)), "where Frigate "
-                                            "confirms it")] = "frigate/{camera}/enabled/state"
-    base_topic: Annotated[str, Key(str, Topic(), "prefix of everything the service "
-                                   "publishes")] = "greenloc"
-    discovery_prefix: Annotated[str, Key(str, Topic(), "Home Assistant's discovery "
-                                         "prefix")] = "homeassistant"
-    camera_label: Annotated[str, Key(str, Label(), "the Frigate label of a person")] = \
-        "person"
-    node_ap: Annotated[dict[str, str], Key(dict, NameMap(), "node -> access point")] = \
+    camera_topic: Annotated[str, Key(
+        str, Topic(),
+        "person events")] = "frigate/events"
+    pir_topic: Annotated[str, Key(
+        str, Topic(("sensor",)),
+        "PIR states")] = "home/pir/{sensor}"
+    door_topic: Annotated[str, Key(
+        str, Topic(("sensor",)),
+        "door contacts' states (one subscription per door)")] = "zigbee2mqtt/{sensor}"
+    occupancy_topic: Annotated[str, Key(
+        str, Topic(("sensor",)),
+        "a Zigbee2MQTT motion sensor's topic")] = "zigbee2mqtt/{sensor}"
+    clock_topic: Annotated[str, Key(
+        str, Topic(),
+        "a replay's clock (payload clock only)")] = "greenloc/clock"
+    detect_topic: Annotated[str, Key(
+        str, Topic(("camera",)),
+        "a camera's detector switch (actuator `frigate_detect`)")] = "frigate/{camera}/detect/set"
+    detect_state_topic: Annotated[str, Key(
+        str, Topic(("camera",)),
+        "where Frigate confirms it")] = "frigate/{camera}/detect/state"
+    enabled_topic: Annotated[str, Key(
+        str, Topic(("camera",)),
+        "Frigate's processing of a camera (actuator `frigate_camera`)")] = \
+        "frigate/{camera}/enabled/set"
+    enabled_state_topic: Annotated[str, Key(
+        str, Topic(("camera",)),
+        "where Frigate confirms it")] = "frigate/{camera}/enabled/state"
+    base_topic: Annotated[str, Key(
+        str, Topic(),
+        "prefix of the service's own topics")] = "greenloc"
+    discovery_prefix: Annotated[str, Key(
+        str, Topic(),
+        "Home Assistant's discovery prefix")] = "homeassistant"
+    camera_label: Annotated[str, Key(
+        str, Label(),
+        "the Frigate label of the person")] = "person"
+    node_ap: Annotated[dict[str, str], Key(
+        dict, NameMap(),
+        "node name -> access point (identity for the others)")] = field(default_factory=dict)
+    camera_sensor: Annotated[dict[str, str], Key(
+        dict, NameMap(),
+        "Frigate camera -> hard oracle (identity for the others)")] = field(default_factory=dict)
+    pir_sensor: Annotated[dict[str, str], Key(
+        dict, NameMap(),
+        "PIR name -> weak oracle of sensor `pir` (identity for the others)")] = \
         field(default_factory=dict)
-    camera_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "Frigate camera -> hard "
-                                                 "oracle")] = field(default_factory=dict)
-    pir_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "PIR -> weak oracle of "
-                                              "sensor pir")] = field(default_factory=dict)
-    door_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "door contact -> weak "
-                                               "oracle of sensor door")] = \
-        field(default_factory=dict)
-    occupancy_sensor: Annotated[dict[str, str], Key(dict, NameMap(), "Zigbee2MQTT motion "
-                                                    "sensor -> weak oracle of sensor "
-                                                    "pir")] = field(default_factory=dict)
-    camera_zones: Annotated[dict[str, dict[str, str]], Key(dict, ZoneMaps(), "Frigate "
-                                                           "camera -> {zone -> hard "
-                                                           "oracle}")] = \
-        field(default_factory=dict)
-    devices: Annotated[tuple[str, ...], Key(str, Patterns(), "device ids or patterns")] = ()
-    max_devices: Annotated[int, Key(int, Within(1, 10_000, whole=True), "most devices "
-                                    "tracked")] = 256
-    pir_hit_prob: Annotated[float | None, Key(float, OpenUnit(), "the weak sensors' hit "
-                                              "probability (none: the model's table)",
-                                              optional=True)] = None
-    door_hold_seconds: Annotated[float, Key(float, Within(0.001, 3_600.0), "a door's "
-                                            "hold")] = 10.0
-    max_clock_jump_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S),
-                                                 "largest jump of the payload clock")] = \
-        3600.0
-    stats_seconds: Annotated[float, Key(float, Within(0.1, _DAY_S), "how often the counters "
-                                        "are published")] = 10.0
-    silence_warning_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S),
-                                                  "a topic's silence before a "
-                                                  "warning")] = 900.0
-    exclude: Annotated[tuple[str, ...], Key(str, OracleNames(), "hard oracles never "
-                                            "switched")] = ()
-    safe_state: Annotated[dict[str, str], Key(dict, States(), "hard oracle -> its switch's "
-                                              "state on stop")] = field(default_factory=dict)
-    safe_when_away: Annotated[bool, Key(bool, Flag(), "the safe states while no device is "
-                                        "present")] = True
-    lag_windows: Annotated[int, Key(int, Within(0, 600, whole=True), "windows the published "
-                                    "estimate is late")] = 5
-    away_seconds: Annotated[float, Key(float, Within(0.001, 30 * _DAY_S), "a device not heard "
-                                       "for this long is away")] = 30.0
-    forget_seconds: Annotated[float, Key(float, Within(0.001, 365 * _DAY_S), "a device not "
-                                         "heard for this long is forgotten")] = 3600.0
-    announce_nodes: Annotated[int, Key(int, Within(1, 1_000, whole=True), "access points "
-                                       "that announce a device")] = 2
-    announce_readings: Annotated[int, Key(int, Within(1, 100_000, whole=True), "readings "
-                                          "that announce a device")] = 3
-    announce_seconds: Annotated[float, Key(float, Within(0.001, 3_600.0), "the span of an "
-                                           "announcement")] = 5.0
-    teach_seconds: Annotated[float, Key(float, Within(0.001, _DAY_S), "span of a correction "
-                                        "that gives none")] = 10.0
-    teach_per_minute: Annotated[int, Key(int, Within(1, 600, whole=True), "most corrections "
-                                         "per device a minute")] = 6
-    confirm_seconds: Annotated[float, Key(float, Within(0.1, 3_600.0), "time a switch has "
-                                          "to confirm a command")] = 5.0
-    confirm_tries: Annotated[int, Key(int, Within(1, 100, whole=True), "commands sent before "
-                                      "a switch is unconfirmed")] = 3
+    door_sensor: Annotated[dict[str, str], Key(
+        dict, NameMap(),
+        "door name (Zigbee2MQTT friendly name) -> weak oracle of sensor `door` (identity for the "
+        "others)")] = field(default_factory=dict)
+    occupancy_sensor: Annotated[dict[str, str], Key(
+        dict, NameMap(),
+        "Zigbee2MQTT motion sensor name -> weak oracle of sensor `pir` (only those listed are read "
+        "there)")] = field(default_factory=dict)
+    camera_zones: Annotated[dict[str, dict[str, str]], Key(
+        dict, ZoneMaps(),
+        "Frigate camera -> {zone "
+        "-> hard oracle}: detections in a zone are its oracle's")] = field(default_factory=dict)
+    devices: Annotated[tuple[str, ...], Key(
+        str, Patterns(),
+        "devices when `--device` is not given")] = ()
+    max_devices: Annotated[int, Key(
+        int, Within(1, 10_000, whole=True),
+        "most devices tracked")] = 256
+    pir_hit_prob: Annotated[float | None, Key(
+        float, OpenUnit(),
+        "an explicit override of the model folder's weak sensors' table: a symmetric table with "
+        "this hit probability "
+        "(none: the folder's table, or no weak evidence without one)", optional=True)] = None
+    door_hold_seconds: Annotated[float, Key(
+        float, Within(0.001, 3_600.0),
+        "how long a door's opening or closing marks the person at the door's location")] = 10.0
+    max_clock_jump_seconds: Annotated[float, Key(
+        float, Within(0.001, 30 * _DAY_S),
+        "payload clock: the largest step ahead accepted")] = 3600.0
+    stats_seconds: Annotated[float, Key(
+        float, Within(0.1, _DAY_S),
+        "how often the counters are published")] = 10.0
+    silence_warning_seconds: Annotated[float, Key(
+        float, Within(0.001, 30 * _DAY_S),
+        "a warning when a subscribed topic brings no message for this long")] = 900.0
+    exclude: Annotated[tuple[str, ...], Key(
+        str, OracleNames(),
+        "hard oracles whose camera is never switched (booked always on)")] = ()
+    safe_state: Annotated[dict[str, str], Key(
+        dict, States(),
+        "hard oracle -> `on` (the default), `off` or `leave`: its switch's state when the service "
+        "stops and while no device is present "
+        "(a switch takes `on` if any of its oracles says so)")] = field(default_factory=dict)
+    safe_when_away: Annotated[bool, Key(
+        bool, Flag(),
+        "the switches take their `safe_state` while no device is present (\"Nobody home, and "
+        "downtime\"); false: they follow the devices' modes")] = True
+    lag_windows: Annotated[int, Key(
+        int, Within(0, 600, whole=True),
+        "the published estimate is each window's, smoothed on this many windows after it, "
+        "published as many windows late; 0: the filtered estimate, at once (\"Fixed lag\")")] = 5
+    away_seconds: Annotated[float, Key(
+        float, Within(0.001, 30 * _DAY_S),
+        "a device not heard for this long is away (estimates stop, the sensor expires, the tracker "
+        "is `not_home`)")] = 30.0
+    forget_seconds: Annotated[float, Key(
+        float, Within(0.001, 365 * _DAY_S),
+        "a device not heard for this long is removed from Home Assistant; at least "
+        "`away_seconds`")] = 3600.0
+    announce_nodes: Annotated[int, Key(
+        int, Within(1, 1_000, whole=True),
+        "a device is announced to Home Assistant once readings of it came from this many access "
+        "points (at most the deployment's), or `announce_readings` readings in all, within "
+        "`announce_seconds`")] = 2
+    announce_readings: Annotated[int, Key(
+        int, Within(1, 100_000, whole=True),
+        "see `announce_nodes`")] = 3
+    announce_seconds: Annotated[float, Key(
+        float, Within(0.001, 3_600.0),
+        "see `announce_nodes`")] = 5.0
+    teach_seconds: Annotated[float, Key(
+        float, Within(0.001, _DAY_S),
+        "the span of a correction that gives none: the last this many seconds")] = 10.0
+    teach_per_minute: Annotated[int, Key(
+        int, Within(1, 600, whole=True),
+        "most corrections taken per device in any 60 s; more are refused (`teach_flood`)")] = 6
+    confirm_seconds: Annotated[float, Key(
+        float, Within(0.1, 3_600.0),
+        "how long a switch has to confirm a command before it is sent again")] = 5.0
+    confirm_tries: Annotated[int, Key(
+        int, Within(1, 100, whole=True),
+        "sends of a command before the switch is counted unconfirmed")] = 3
 
     def topic(self, *parts: str) -> str:
         """``<base_topic>/<part>/...``."""
