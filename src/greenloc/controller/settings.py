@@ -55,8 +55,10 @@ class MethodKeys:
     """The update method's name and the settings methods share with the studies (the
     defaults are those of the SPHERE validation)."""
 
-    method: Annotated[str, Key(str, NamesOf(UPDATE_METHODS),
-                               "update method (docs/adaptation.md)")] = AdaptiveUpdate.name
+    method: Annotated[str, Key(str, NamesOf(UPDATE_METHODS), "update method: adaptive, the "
+                               "MAP adaptation (docs/adaptation.md), or paper, the weighted "
+                               "update (oracle_weight, label_mode, min_mass and "
+                               "emission_pseudocounts apply to it only)")] = AdaptiveUpdate.name
     oracle_weight: Annotated[float, Key(float, Interval(0.0, 1.0), "re-estimation weight "
                                         "of the oracle samples")] = ReestimationConfig.weight
     label_mode: Annotated[str, Key(str, OneOf(LABEL_MODES), "what the update learns from: "

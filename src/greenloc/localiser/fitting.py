@@ -130,8 +130,9 @@ class FitSettings:
         ``hear_prior`` too, with its own smoothing, :data:`ORACLE_SMOOTHING`.
     """
 
-    weak_model: Annotated[str, Key(str, OneOf(WEAK_MODELS), "the weak sensors' evidence "
-                                   "model")] = "train"
+    weak_model: Annotated[str, Key(str, OneOf(WEAK_MODELS), "the weak sensors' (PIRs') "
+                                   "evidence model: their confusion from the training labels "
+                                   "(train), a symmetric table (symmetric) or none")] = "train"
     weak_hit_prob: Annotated[float, Key(float, Interval(0.0, 1.0, low_open=True,
                                                         high_open=True),
                                         "hit probability of the symmetric weak-sensor "
@@ -141,7 +142,8 @@ class FitSettings:
     smoothing: Annotated[float, Key(float, Interval(0.0, 1e6), "pseudo-count of the "
                                     "transitions")] = 0.1
     missing: Annotated[str, Key(str, OneOf(MISSING), "the emission family: a missing "
-                                "reading left out (ignore) or evidence (hear)")] = "hear"
+                                "reading left out (ignore) or evidence, each AP's hearing "
+                                "probability per location (hear; docs/hmm.md)")] = "hear"
     hear_prior: Annotated[float, Key(float, Interval(1e-6, 1e6), "windows the AP's "
                                      "house-wide hearing rate is worth in each location's "
                                      "hearing probability")] = 10.0
