@@ -371,7 +371,7 @@ def test_gate_keeps_a_model_that_forecasts_better() -> None:
 
 
 def test_evidence_score_rewards_the_model_that_forecasts_the_oracles() -> None:
-    from greenloc.reestimate.adaptive import SCORE_FLOOR, evidence_score
+    from greenloc.reestimate.adaptive_guard import SCORE_FLOOR, evidence_score
 
     rng = np.random.default_rng(14)
     ref = _three_rooms()
