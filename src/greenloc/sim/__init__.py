@@ -4,13 +4,7 @@ It knows no controller: it produces :class:`greenloc.observations.Play` objects
 through :class:`SimulatedSource`, a :class:`greenloc.observations.PlaySource`.
 """
 
-from greenloc.sim.deployment import (
-    MIN_TRANSITION_PROB,
-    SimulatedDeployment,
-    SimulatedSource,
-    make_source,
-    noisy_transmat,
-)
+from greenloc.sim.deployment import SimulatedDeployment, SimulatedSource, make_source
 from greenloc.sim.layout import CELL_SIZE_M, Layout, random_walk_layout
 from greenloc.sim.radio import (
     PathLossModel,
@@ -18,6 +12,7 @@ from greenloc.sim.radio import (
     awgn_noise_variance,
     place_aps,
 )
+from greenloc.sim.reference import MIN_TRANSITION_PROB, noisy_transmat
 
 __all__ = [
     "CELL_SIZE_M",

@@ -1,7 +1,8 @@
 """The simulated deployment of the paper's section 4 and its play source.
 
 A :class:`SimulatedDeployment` is one layout with its APs, the true radio
-model, the Underlying and Control HMMs and a random order of oracle cells. A
+model, the Underlying and Control HMMs (built by :mod:`greenloc.sim.reference`)
+and a random order of oracle cells; :class:`TrueChain` draws its paths. A
 :class:`SimulatedSource` hands out its plays deterministically, per index, for
 one oracle coverage. See ``docs/simulation.md``.
 """
@@ -22,7 +23,6 @@ from greenloc.errors import GreenlocError
 from greenloc.geometry import pairwise_distances_m
 from greenloc.hmm import GaussianHMM
 from greenloc.hmm.model import MISSING
-from greenloc.hmm.stats import sample_gaussians
 from greenloc.observations import NO_LABEL, Play
 from greenloc.seeding import (
     DEPLOYMENT_STREAM,
@@ -35,18 +35,14 @@ from greenloc.seeding import (
 from greenloc.sim.layout import Layout, random_walk_layout
 from greenloc.sim.radio import (
     PathLossModel,
-    awgn,
-    awgn_noise_variance,
     check_sensitivity,
     lose_below,
     place_aps,
 )
+from greenloc.sim.reference import ReferenceModels
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
-
-MIN_TRANSITION_PROB = 1e-6
-"""Floor on a possible move's noised transition weight (before rows are renormalised)."""
 
 
 def _check_int(name: str, value: object, minimum: int) -> int:
@@ -65,23 +61,6 @@ def _check_coverage(coverage: float) -> float:
     if isinstance(coverage, bool) or not (math.isfinite(c) and 0.0 < c <= 1.0):
         raise GreenlocError(f"coverage must be a number in (0, 1], got {coverage!r}")
     return c
-
-
-def noisy_transmat(transmat: FloatArray, snr_db: float, rng: np.random.Generator,
-                   min_prob: float = MIN_TRANSITION_PROB) -> FloatArray:
-    """The Control transitions: ``awgn`` of the true matrix, support kept, rows renormalised.
-
-    The noise is :func:`greenloc.sim.radio.awgn` applied to the whole matrix
-    (power measured over all its entries, zeros included). Then impossible
-    moves (true probability 0) are set back to exactly 0; possible moves take
-    the absolute value of their noised weight (a negative is reflected), floored
-    at ``min_prob`` so they stay strictly positive; rows are renormalised.
-    """
-    t = np.asarray(transmat, dtype=np.float64)
-    noised = awgn(t, snr_db, rng)
-    allowed = t > 0
-    out = np.where(allowed, np.maximum(np.abs(noised), min_prob), 0.0)
-    return np.asarray(out / out.sum(axis=1, keepdims=True), dtype=np.float64)
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,19 +120,7 @@ class SimulatedDeployment:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sensitivity_dbm", check_sensitivity(self.sensitivity_dbm))
-        n, m = self.layout.n_cells, self.ap_xy_m.shape[0]
-        if self.ap_xy_m.shape != (m, 2) or m < 1:
-            raise GreenlocError(f"ap_xy_m must be (M, 2) with M >= 1, got {self.ap_xy_m.shape}")
-        if self.true_means_dbm.shape != (n, m):
-            raise GreenlocError(
-                f"true_means_dbm must be ({n}, {m}), got {self.true_means_dbm.shape}")
-        if sorted(np.asarray(self.oracle_order).tolist()) != list(range(n)):
-            raise GreenlocError(f"oracle_order must be a permutation of the {n} cells")
-        for name, model in (("underlying", self.underlying), ("control", self.control)):
-            if model.n_states != n or model.n_aps != m:
-                raise GreenlocError(
-                    f"{name} has {model.n_states} states and {model.n_aps} APs; "
-                    f"the deployment has {n} cells and {m} APs")
+        _check_parts(self)
 
     # ------------------------------------------------------------- building
     @classmethod
@@ -203,66 +170,27 @@ class SimulatedDeployment:
         hear_prior : float, default 2.0
             The hearing probabilities' prior (``GaussianHMM.hear_prior``).
         """
-        if not isinstance(rng, np.random.Generator):
-            raise GreenlocError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        n_cells = _check_int("n_cells", n_cells, 1)
-        n_aps = _check_int("n_aps", n_aps, 1)
-        draws = _check_int("calibration_draws", calibration_draws, 2)
-        if not math.isfinite(snr_db):
-            raise GreenlocError(f"snr_db must be finite, got {snr_db!r}")
-        if not (math.isfinite(min_std_db) and min_std_db > 0):
-            raise GreenlocError(f"min_std_db must be positive, got {min_std_db!r}")
-        pl = PathLossModel() if path_loss is None else path_loss
-        sensitivity_dbm = check_sensitivity(sensitivity_dbm)
-        if missing not in MISSING:
-            raise GreenlocError(f"missing must be one of {', '.join(MISSING)}, got {missing!r}")
-        if missing != "ignore" and sensitivity_dbm is None:
-            raise GreenlocError(f"missing={missing!r} needs a receiver sensitivity "
-                                "(sensitivity_dbm): without one every reading is heard")
-
+        n_cells, n_aps, draws, pl, sensitivity_dbm = _checked_options(
+            n_cells, n_aps, rng, path_loss=path_loss, calibration_draws=calibration_draws,
+            snr_db=snr_db, min_std_db=min_std_db, sensitivity_dbm=sensitivity_dbm,
+            missing=missing)
         layout = random_walk_layout(n_cells, rng, self_weight=self_weight,
                                     neighbour_weight=neighbour_weight)
         ap_xy = place_aps(layout.centres_m, n_aps, rng, margin_m=margin_m)
         dist = pairwise_distances_m(layout.centres_m, ap_xy)
         true_means = pl.mean_rss_dbm(dist)
-        calib = pl.sample_rss_dbm(np.broadcast_to(dist[:, :, np.newaxis],
-                                                  (n_cells, n_aps, draws)), rng)
-        start = np.full(n_cells, 1.0 / n_cells)
-        if sensitivity_dbm is None:
-            u_means, u_stds = sample_gaussians(calib, min_std_db)
-            noise_std = math.sqrt(awgn_noise_variance(calib, snr_db))
-            noisy_calib = awgn(calib, snr_db, rng)
-            c_means, c_stds = sample_gaussians(noisy_calib, min_std_db)
-            trans_noise_std = math.sqrt(awgn_noise_variance(layout.transmat, snr_db))
-            c_trans = noisy_transmat(layout.transmat, snr_db, rng)
-            underlying = GaussianHMM.from_params(start, layout.transmat, u_means, u_stds,
-                                                 min_std_db=min_std_db)
-            control = GaussianHMM.from_params(start, c_trans, c_means, c_stds,
-                                              min_std_db=min_std_db)
-        else:
-            calib = lose_below(calib, sensitivity_dbm)
-            heard = np.isfinite(calib)
-            if not heard.any():
-                raise GreenlocError(
-                    f"no calibration reading is above the sensitivity {sensitivity_dbm:g} dBm "
-                    "(every AP too far from every cell): lower sensitivity_dbm")
-            # the Control noise on the readings heard (its power measured on them): the
-            # same draws as awgn, a lost reading stays lost
-            noise_std = math.sqrt(awgn_noise_variance(calib[heard], snr_db))
-            noisy_calib = calib + noise_std * rng.standard_normal(calib.shape)
-            trans_noise_std = math.sqrt(awgn_noise_variance(layout.transmat, snr_db))
-            c_trans = noisy_transmat(layout.transmat, snr_db, rng)
-            settings = {"min_std_db": min_std_db, "missing": missing, "hear_prior": hear_prior}
-            underlying = fit_on_calibration(calib, start, layout.transmat, settings)
-            control = fit_on_calibration(noisy_calib, start, c_trans, settings)
+        ref = ReferenceModels.draw(layout, dist, pl, draws, rng, snr_db=snr_db,
+                                   min_std_db=min_std_db, sensitivity_dbm=sensitivity_dbm,
+                                   missing=missing, hear_prior=hear_prior)
         oracle_order = rng.permutation(n_cells).astype(np.int64)
-        for arr in (ap_xy, true_means, calib, oracle_order):
+        for arr in (ap_xy, true_means, ref.calibration_dbm, oracle_order):
             arr.setflags(write=False)
         return cls(layout=layout, ap_xy_m=ap_xy, path_loss=pl, true_means_dbm=true_means,
-                   true_std_db=float(pl.shadowing_std_db), calibration_dbm=calib,
-                   underlying=underlying, control=control, oracle_order=oracle_order,
-                   snr_db=float(snr_db), control_noise_std_db=noise_std,
-                   transition_noise_std=trans_noise_std, sensitivity_dbm=sensitivity_dbm)
+                   true_std_db=float(pl.shadowing_std_db), calibration_dbm=ref.calibration_dbm,
+                   underlying=ref.underlying, control=ref.control, oracle_order=oracle_order,
+                   snr_db=float(snr_db), control_noise_std_db=ref.control_noise_std_db,
+                   transition_noise_std=ref.transition_noise_std,
+                   sensitivity_dbm=sensitivity_dbm)
 
     # ------------------------------------------------------------ geometry
     @property
@@ -300,30 +228,13 @@ class SimulatedDeployment:
 
     # ---------------------------------------------------------------- plays
     def sample_states(self, n_steps: int, rng: np.random.Generator) -> IntArray:
-        """A path of the true chain: uniform start, then ``layout.transmat``.
-
-        Draws ``rng.integers(N)`` then ``rng.random(n_steps - 1)`` (inverse CDF).
-        """
-        n = self.n_cells
-        cum, last_possible = self._inverse_cdf
-        states = np.empty(n_steps, dtype=np.int64)
-        states[0] = int(rng.integers(n))
-        u = rng.random(n_steps - 1)
-        cum_rows = cum.tolist()
-        prev = int(states[0])
-        for t in range(1, n_steps):
-            row = cum_rows[prev]
-            j = bisect.bisect_right(row, u[t - 1] * row[-1])
-            prev = j if j < n else int(last_possible[prev])
-            states[t] = prev
-        return states
+        """A path of the true chain (:meth:`TrueChain.sample_states`)."""
+        return self._chain.sample_states(n_steps, rng)
 
     @cached_property
-    def _inverse_cdf(self) -> tuple[FloatArray, IntArray]:
-        """Cumulative transition rows and each row's last possible move (computed once)."""
-        trans = self.layout.transmat
-        last_possible = np.array([int(np.flatnonzero(row > 0)[-1]) for row in trans])
-        return np.cumsum(trans, axis=1), last_possible
+    def _chain(self) -> TrueChain:
+        """The true chain's sampler (built once)."""
+        return TrueChain(self.layout.transmat)
 
     def sample_play(self, n_steps: int, rng: np.random.Generator, coverage: float) -> Play:
         """One play of ``n_steps`` steps at this oracle coverage.
@@ -348,20 +259,79 @@ class SimulatedDeployment:
                     step_s=1.0)
 
 
-def fit_on_calibration(samples: FloatArray, startprob: FloatArray, transmat: FloatArray,
-                       settings: dict[str, Any]) -> GaussianHMM:
-    """The emissions of a calibration sample (N, M, D; NaN a lost reading) fitted by
-    :meth:`GaussianHMM.fit <greenloc.hmm.GaussianHMM.fit>` (each cell's D draws a
-    labelled sequence; ``settings`` its constructor's), with ``startprob`` and
-    ``transmat``: a (cell, AP) heard fewer than twice gets the AP's house-wide Gaussian,
-    an AP never heard a NaN column, and with ``missing="hear"`` each cell's hearing
-    probability is the share of its draws heard, shrunk towards the AP's rate."""
-    n, _, d = samples.shape
-    fitted = GaussianHMM(**settings).fit(
-        [np.ascontiguousarray(samples[j].T) for j in range(n)],
-        [np.full(d, j, dtype=np.int64) for j in range(n)], n)
-    return GaussianHMM.from_params(startprob, transmat, fitted.means_, fitted.stds_,
-                                   hearprob=fitted.hearing, **fitted.settings())
+def _check_parts(dep: SimulatedDeployment) -> None:
+    """A deployment's arrays and models agree on its cells and APs."""
+    n, m = dep.layout.n_cells, dep.ap_xy_m.shape[0]
+    if dep.ap_xy_m.shape != (m, 2) or m < 1:
+        raise GreenlocError(f"ap_xy_m must be (M, 2) with M >= 1, got {dep.ap_xy_m.shape}")
+    if dep.true_means_dbm.shape != (n, m):
+        raise GreenlocError(
+            f"true_means_dbm must be ({n}, {m}), got {dep.true_means_dbm.shape}")
+    if sorted(np.asarray(dep.oracle_order).tolist()) != list(range(n)):
+        raise GreenlocError(f"oracle_order must be a permutation of the {n} cells")
+    for name, model in (("underlying", dep.underlying), ("control", dep.control)):
+        if model.n_states != n or model.n_aps != m:
+            raise GreenlocError(
+                f"{name} has {model.n_states} states and {model.n_aps} APs; "
+                f"the deployment has {n} cells and {m} APs")
+
+
+def _checked_options(n_cells: int, n_aps: int, rng: np.random.Generator, *,
+                     path_loss: PathLossModel | None, calibration_draws: int, snr_db: float,
+                     min_std_db: float, sensitivity_dbm: float | None, missing: str
+                     ) -> tuple[int, int, int, PathLossModel, float | None]:
+    """:meth:`SimulatedDeployment.generate`'s options checked: the counts, the radio
+    model (the default one for None) and the sensitivity."""
+    if not isinstance(rng, np.random.Generator):
+        raise GreenlocError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    n_cells = _check_int("n_cells", n_cells, 1)
+    n_aps = _check_int("n_aps", n_aps, 1)
+    draws = _check_int("calibration_draws", calibration_draws, 2)
+    if not math.isfinite(snr_db):
+        raise GreenlocError(f"snr_db must be finite, got {snr_db!r}")
+    if not (math.isfinite(min_std_db) and min_std_db > 0):
+        raise GreenlocError(f"min_std_db must be positive, got {min_std_db!r}")
+    pl = PathLossModel() if path_loss is None else path_loss
+    sensitivity_dbm = check_sensitivity(sensitivity_dbm)
+    if missing not in MISSING:
+        raise GreenlocError(f"missing must be one of {', '.join(MISSING)}, got {missing!r}")
+    if missing != "ignore" and sensitivity_dbm is None:
+        raise GreenlocError(f"missing={missing!r} needs a receiver sensitivity "
+                            "(sensitivity_dbm): without one every reading is heard")
+    return n_cells, n_aps, draws, pl, sensitivity_dbm
+
+
+@dataclass(frozen=True, eq=False)
+class TrueChain:
+    """Paths of the true movement chain: a uniform start, then the transition rows."""
+
+    transmat: FloatArray
+
+    def sample_states(self, n_steps: int, rng: np.random.Generator) -> IntArray:
+        """A path of ``n_steps`` states.
+
+        Draws ``rng.integers(N)`` then ``rng.random(n_steps - 1)`` (inverse CDF).
+        """
+        n = self.transmat.shape[0]
+        cum, last_possible = self._inverse_cdf
+        states = np.empty(n_steps, dtype=np.int64)
+        states[0] = int(rng.integers(n))
+        u = rng.random(n_steps - 1)
+        cum_rows = cum.tolist()
+        prev = int(states[0])
+        for t in range(1, n_steps):
+            row = cum_rows[prev]
+            j = bisect.bisect_right(row, u[t - 1] * row[-1])
+            prev = j if j < n else int(last_possible[prev])
+            states[t] = prev
+        return states
+
+    @cached_property
+    def _inverse_cdf(self) -> tuple[FloatArray, IntArray]:
+        """Cumulative transition rows and each row's last possible move (computed once)."""
+        trans = self.transmat
+        last_possible = np.array([int(np.flatnonzero(row > 0)[-1]) for row in trans])
+        return np.cumsum(trans, axis=1), last_possible
 
 
 PLAY_CACHE_SIZE = 1024
