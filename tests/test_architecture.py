@@ -264,3 +264,40 @@ def test_reading_a_home_loads_no_study() -> None:
 
 def test_the_probe_sees_a_study_loaded() -> None:
     assert {"pandas", "greenloc.datasets"} <= set(_loaded_by("import greenloc.datasets"))
+
+
+MAX_CLASS_LINES = 200
+"""The most lines a class may span, decorators and docstring included (issue 26)."""
+LONG_CLASSES_ALLOWED = frozenset({"greenloc.hmm.model.GaussianHMM"})
+"""The estimator: its surface is hmmlearn's."""
+
+
+def _long_classes(text: str, module: str) -> list[tuple[str, int]]:
+    """``(module.Class, lines)`` of the classes in ``text`` over :data:`MAX_CLASS_LINES`
+    (nested ones too), but those of :data:`LONG_CLASSES_ALLOWED`."""
+    found = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ClassDef) and node.end_lineno is not None:
+            first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+            lines = node.end_lineno - first + 1
+            name = f"{module}.{node.name}"
+            if lines > MAX_CLASS_LINES and name not in LONG_CLASSES_ALLOWED:
+                found.append((name, lines))
+    return found
+
+
+def test_no_class_outside_live_is_over_200_lines() -> None:
+    """Each class does one thing; the live service's classes are checked apart."""
+    long = [hit for path in sorted(ROOT.rglob("*.py"))
+            if path.relative_to(ROOT).parts[0] != "live"
+            for hit in _long_classes(path.read_text(encoding="utf-8"), _module_name(path))]
+    assert long == [], f"split these classes by role: {long}"
+
+
+def test_the_class_length_check_finds_a_long_class() -> None:
+    body = "".join(f"    x{i} = {i}\n" for i in range(MAX_CLASS_LINES - 1))
+    assert _long_classes(f"@dataclass\nclass Big:\n{body}", "m") == [("m.Big", 201)]
+    assert _long_classes(f"class Fits:\n{body}", "m") == []
+    assert _long_classes(f"class GaussianHMM:\n{body}    y = 0\n", "greenloc.hmm.model") == []
+    nested = "".join(f"        x{i} = {i}\n" for i in range(MAX_CLASS_LINES))
+    assert _long_classes(f"def f():\n    class Inner:\n{nested}", "m") == [("m.Inner", 201)]
