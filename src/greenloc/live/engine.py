@@ -98,7 +98,7 @@ class Engine:
                                        bootstrap)
         self.outputs.tracking = self.tracking
         self.intake = Intake(inbox, self.tracking, self.journal, self.switches, self.presence,
-                             self.stats, gaps)
+                             self.stats, gaps, config.max_devices)
         self._silence_s = config.silence_warning_seconds
         self._started_s = time.time()
         self._silent: set[str] = set()
@@ -124,7 +124,7 @@ class Engine:
         """The tracking core: from the model, or the bootstrap's while there is none."""
         switched = {o for s in self.switches.switches for o in s.oracles}
         always_on = frozenset(o.name for o in deployment.oracles if o.name not in switched)
-        limits = (config.max_devices, config.max_clock_jump_seconds, self.outputs, always_on)
+        limits = (config.max_clock_jump_seconds, self.outputs, always_on)
         if initial is not None:
             if bootstrap_in_progress(self.state.root):
                 raise GreenlocError(f"{self.state.root}: a bootstrap is in progress there; "

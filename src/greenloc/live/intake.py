@@ -20,6 +20,7 @@ from greenloc.live.adapters import Inbox
 from greenloc.live.journal import HEADER, Dedup, Journal, decode, digest, encode
 from greenloc.live.messages import (
     MAX_PAYLOAD_BYTES,
+    ClockTick,
     Correction,
     Ignore,
     Message,
@@ -103,11 +104,13 @@ class Intake:
         Counts the messages accepted, ignored and dropped.
     gaps : SequenceGaps
         Counts the numbered messages lost on the way.
+    max_devices : int
+        Most devices tracked (``[live] max_devices``).
     """
 
     def __init__(self, inbox: Inbox, tracking: Tracking, journal: Journal,
                  switches: Switchboard, presence: Presence, stats: Stats,
-                 gaps: SequenceGaps) -> None:
+                 gaps: SequenceGaps, max_devices: int) -> None:
         self.inbox = inbox
         self.tracking = tracking
         self.journal = journal
@@ -115,6 +118,7 @@ class Intake:
         self.presence = presence
         self.stats = stats
         self.gaps = gaps
+        self.max_devices = max_devices
         self._dedup = Dedup()
 
     def handle(self, topic: str, payload: bytes, dup: bool, now_s: float) -> None:
@@ -135,7 +139,7 @@ class Intake:
             if dup and key in self._dedup:
                 raise Reject("duplicate", "already in the journal")
             self._check(message)
-            self.tracking.check_room(message)
+            self._check_room(message)
         except Ignore as exc:
             self.stats.ignore(exc.reason)
             return
@@ -182,8 +186,15 @@ class Intake:
         """Refuse a message that breaks a time rule; a correction of a device not
         tracked, or whose span ends before the device's open play (its earlier plays are
         learned), or dated too far ahead of the payload clock."""
+        tracking = self.tracking
         if not isinstance(message, Correction):
-            self.tracking.check(message)
+            play = applied = None  # a reading or a tick of a play already applied
+            if tracking.grid is not None and isinstance(message, RssReading | ClockTick):
+                play = tracking.grid.window_of(message.t) // tracking.play_windows
+                track = tracking.tracks.get(message.device) \
+                    if isinstance(message, RssReading) else None
+                applied = track.open_play if track is not None else tracking.open_play
+            tracking.times.check(message, play, applied)
             return
         device = message.device
         self.tracking.times.check_jump(message.t, device)
@@ -196,6 +207,14 @@ class Intake:
             raise Reject("teach_applied", f"span {span_text(message.start_s, message.end_s)} "
                          f"ends before play {track.open_play}, the first not yet learned",
                          device)
+
+    def _check_room(self, message: Message) -> None:
+        """Refuse a reading of a new device beyond ``max_devices``."""
+        tracks = self.tracking.tracks
+        if isinstance(message, RssReading) and message.device not in tracks \
+                and len(tracks) >= self.max_devices:
+            raise Reject("device_limit", f"device {message.device!r}: already "
+                         f"{len(tracks)} devices (max_devices)", message.device)
 
     def _ingest(self, message: Message) -> None:
         """Fold a message in (checked by :meth:`_check`); a correction's span from the

@@ -115,8 +115,6 @@ class Tracking:
         The weak sensors' evidence model; None: no weak evidence.
     clock : {"wall", "payload"}
         Where the messages' time comes from.
-    max_devices : int
-        Most devices tracked.
     max_jump_s : float
         Payload clock: the largest step ahead accepted.
     sink : Sink
@@ -128,13 +126,12 @@ class Tracking:
 
     def __init__(self, deployment: Deployment, initial: AdaptiveLocaliser,
                  settings: ControllerSettings, weak_table: NDArray[Any] | None, clock: Clock,
-                 max_devices: int, max_jump_s: float, sink: Sink,
+                 max_jump_s: float, sink: Sink,
                  always_on: frozenset[str] = frozenset()) -> None:
         self.deployment = deployment
         self.initial = initial
         self.settings = settings
         self.weak_table = weak_table
-        self.max_devices = max_devices
         self.times = TimeRules(clock, max_jump_s)
         self.sink = sink
         self.ends = PlayEnds(deployment, sink, always_on)
@@ -185,23 +182,6 @@ class Tracking:
         return self.next_window // self.play_windows
 
     # ------------------------------------------------------------ messages
-    def check(self, message: Message) -> None:
-        """Refuse a message whose time breaks a rule (:class:`TimeRules`)."""
-        play = applied = None
-        if self.grid is not None and isinstance(message, RssReading | ClockTick):
-            play = self.grid.window_of(message.t) // self.play_windows
-            track = self.tracks.get(message.device) if isinstance(message, RssReading) \
-                else None
-            applied = track.open_play if track is not None else self.open_play
-        self.times.check(message, play, applied)
-
-    def check_room(self, message: Message) -> None:
-        """Refuse a reading of a new device beyond ``max_devices``."""
-        if isinstance(message, RssReading) and message.device not in self.tracks \
-                and len(self.tracks) >= self.max_devices:
-            raise Reject("device_limit", f"device {message.device!r}: already "
-                         f"{len(self.tracks)} devices (max_devices)", message.device)
-
     def clock_to(self, message: Message) -> None:
         """Time passes up to the message: windows and plays that ended close first, so a
         message that opens a play is journaled in that play's segment."""
