@@ -25,6 +25,9 @@ from pathlib import Path
 from greenloc.experiments.config import SimulationConfig
 from greenloc.experiments.simulation import run_simulation
 
+FULL_LAYOUTS = SimulationConfig.layouts
+"""Layouts of the default grid (the full sweep)."""
+
 PARTS: tuple[tuple[str, str, str], ...] = (
     # (label, file suffix, function): cumulative time of that function
     ("inference: forward-backward kernel (numba)", "hmm/_kernels.py", "forward_backward_serial"),
@@ -71,6 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     for label, suffix, name in PARTS:
         seconds = _cumulative(stats, suffix, name)
         print(f"  {label:<48} {seconds:7.2f} s  {100 * seconds / total:5.1f} %")
+    # the compiled kernel runs at its own speed under cProfile: its share is real time
+    kernel_s = _cumulative(stats, *PARTS[0][1:]) * FULL_LAYOUTS / config.layouts
+    print(f"the kernel alone over the full grid ({FULL_LAYOUTS} layouts): {kernel_s:.0f} "
+          f"core-seconds, {kernel_s / 2:.0f} s on two cores; the whole at this rate: "
+          f"{plain_s * FULL_LAYOUTS / config.layouts / 2:.0f} s on two cores")
     if args.top:
         stats.sort_stats("tottime").print_stats(args.top)
     return 0
