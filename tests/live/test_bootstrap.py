@@ -432,3 +432,34 @@ def test_serve_without_a_model_locates_a_sphere_recording_from_minute_one(
         k = first + e["play"] * 60 + e["window"]
         if 0 <= k < rec.n_windows and hard[k] != NO_LABEL:
             assert e["source"] == "oracle" and e["location"] == dep.locations[hard[k]]
+
+
+def test_a_restart_over_a_gap_during_the_bootstrap_is_one_gap(
+        plain_home: dict[str, Path], tmp_path: Path) -> None:
+    """Plays missed while the bootstrap ran (the service was down) are one gap record (it
+    raised AttributeError: a bootstrapping device has no action), nothing of them goes into
+    the evidence, and the bootstrap goes on."""
+    state = tmp_path / "state"
+    loop = _BootLoop(plain_home, state)
+    t0 = min(e.t for e in loop.events if e.kind == "tick")
+    stop = t0 + 1 * synth.PLAY_S + 11.0  # inside the second play (the rule needs more)
+    back = stop + 6 * synth.PLAY_S + 3.0
+    loop.run([e for e in loop.events if e.t < stop])
+    loop.engine.close()
+    plays_before = _bootstrap_doc(state)["plays"]
+    loop.engine = loop.make(state, (synth.DEVICE,))
+    loop.published.clear()
+    loop.run([e for e in loop.events if back <= e.t < back + 2 * synth.PLAY_S])
+    assert loop.engine.bootstrap is not None
+    evidence_plays = loop.engine.bootstrap.evidence.plays
+    loop.engine.close()
+    records = [json.loads(payload) for topic, payload in loop.published
+               if topic.endswith(f"{synth.DEVICE}/play")]
+    gaps = [r for r in records if r["mode"] == "gap"]
+    assert len(gaps) == 1
+    assert gaps[0]["start_s"] <= stop + synth.PLAY_S and gaps[0]["end_s"] >= back - synth.PLAY_S
+    assert gaps[0]["n_packets"] == 0
+    # the evidence grew by the play open at the stop and those after the gap (two at
+    # most), none of the six the gap spans
+    assert plays_before < evidence_plays <= plays_before + 3
+    assert _bootstrap_doc(state)["plays"] == evidence_plays

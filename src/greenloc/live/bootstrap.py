@@ -164,6 +164,17 @@ class BootstrapTrack(DeviceTrack):
         self.sums = RssSums(*self.sums.total.shape)
         self.closing = None
 
+    def gap_record(self, start_s: float, end_s: float,
+                   booking: dict[str, Any]) -> dict[str, Any]:
+        """The record of plays the service missed while the bootstrap ran (it was down):
+        nothing of them is known and nothing goes into the evidence; the device counts as
+        away until heard again."""
+        self.away = True
+        return {"device": self.device, "play": self.next_play, "start_s": start_s,
+                "end_s": end_s, "mode": "gap", "oracles_on": False, "oracle_seconds": 0.0,
+                "play_seconds": end_s - start_s, "n_oracle_labels": 0, "n_packets": 0,
+                "n_taught": 0, **booking}
+
     def close_window(self, window: int, start_s: float, end_s: float,
                      lag_windows: int = 0) -> list[WindowEstimate]:
         """The window's estimate without a model: the location a hard oracle or a
