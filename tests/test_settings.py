@@ -68,6 +68,20 @@ def test_a_study_holds_the_controllers_settings_rather_than_a_copy() -> None:
     assert "policy" not in flat_keys(SimulationConfig)  # a study runs its policies
 
 
+def test_the_validation_holds_the_fits_settings_rather_than_a_copy() -> None:
+    names = [f.name for f in fields(ValidationConfig)]
+    assert "fit" in names and not set(flat_keys(FitSettings)) & set(names)
+    assert ValidationConfig().fit == FitSettings()
+    config = build_config(ValidationConfig, {"min_std_db": 2.0, "pir_model": "symmetric"},
+                          {"weak_hit_prob": "0.7", "std_prior": None})
+    assert config.fit == FitSettings(min_std_db=2.0, weak_model="symmetric",
+                                     weak_hit_prob=0.7)
+    assert replace(config, smoothing=0.3).fit == replace(config.fit, smoothing=0.3)
+    assert {k: config.to_dict()[k] for k in flat_keys(FitSettings)} == flat_values(config.fit)
+    with pytest.raises(GreenlocError, match=r"^min_std_db must be in \[0.01, 100\], got 0.0$"):
+        build_config(ValidationConfig, {"min_std_db": 0.0}, {})
+
+
 def test_each_key_is_declared_once_and_shared_by_the_tables_that_read_it() -> None:
     assert flat_keys(ControllerTable) is flat_keys(ControllerTable)
     assert SETTINGS_RANGES == flat_keys(ControllerTable)

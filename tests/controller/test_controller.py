@@ -253,7 +253,7 @@ def test_validation_config_reads_the_old_names_too() -> None:
     from greenloc.experiments.config import ValidationConfig, build_config
 
     config = build_config(ValidationConfig, {"pir_model": "none"}, {}, "f.toml")
-    assert config.weak_model == "none"
+    assert config.fit.weak_model == "none"
 
 
 @pytest.mark.parametrize(("method", "words"), [

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 from greenloc.atomic import TEMP_SUFFIX, atomic_open, create_text, temp_writer
 from greenloc.cli import main
 from greenloc.errors import GreenlocError
-from greenloc.experiments.config import SimulationConfig
+from greenloc.experiments.config import SimulationConfig, ValidationConfig, build_config
 from greenloc.experiments.simulation import run_simulation
 from greenloc.experiments.store import (
     IDENTITY_NAME,
@@ -55,6 +55,31 @@ def test_identity_is_saved_with_what_went_into_it(tmp_path: Path) -> None:
     assert (tmp_path / "o" / "config.toml").read_text().count("seed = 0") == 1
     # the same run resumes
     assert ResultStore(tmp_path / "o", _config(), inputs=inputs).identity == store.identity
+
+
+OLD_VALIDATION = Path(__file__).parent / "data" / "validation_identity_135d360.json"
+"""identity.json of a one-run validation written at commit 135d360, whose config listed
+the fit's keys as its own fields (its config.toml had trust_cameras and annotator
+between weak_hit_prob and min_std_db), from this config file's [validation] table:"""
+OLD_VALIDATION_TABLE = {"runs": 1, "policies": ["greedy"], "duty_cycles": False,
+                        "weak_model": "symmetric", "weak_hit_prob": 0.7, "min_std_db": 2.0,
+                        "smoothing": 0.2, "std_prior": 500.0, "trust_cameras": True}
+
+
+def test_validation_folder_written_before_the_fit_was_composed_resumes(
+        tmp_path: Path) -> None:
+    old = json.loads(OLD_VALIDATION.read_text())
+    (tmp_path / "o").mkdir()
+    (tmp_path / "o" / IDENTITY_NAME).write_text(OLD_VALIDATION.read_text())
+    config = build_config(ValidationConfig, OLD_VALIDATION_TABLE, {}, "config.toml")
+    saved = {"validation": config.to_dict(), "camera_remaps": {}}
+    assert saved == old["config"]
+    store = ResultStore(tmp_path / "o", saved, inputs=old["inputs"])
+    assert store.identity == old["identity"]
+    with pytest.raises(GreenlocError, match=r"differs in: validation\.smoothing\)"):
+        ResultStore(tmp_path / "o", {**saved, "validation": {**saved["validation"],
+                                                             "smoothing": 0.3}},
+                    inputs=old["inputs"])
 
 
 def test_other_seed_is_refused_even_without_config_toml(tmp_path: Path) -> None:

@@ -3,8 +3,9 @@
 Every key of the three configs (:class:`ControllerConfig`, :class:`SimulationConfig`,
 :class:`ValidationConfig`) is a field with its :class:`~greenloc.settings.Key` (type,
 range, doc), the controller's held as its own settings
-(:class:`~greenloc.controller.ControllerSettings`) and the update method's and the
-fit's keys those of their owners; :data:`RANGES` lists them all. Constructing a
+(:class:`~greenloc.controller.ControllerSettings`), as the validation's fit is
+(:class:`~greenloc.localiser.FitSettings`), and the update method's keys those of
+their owner; :data:`RANGES` lists them all. Constructing a
 config checks every field, then the checks between fields and the size of the work
 (:data:`MAX_RECORDS`, :data:`MAX_PLAY_VALUES`, :data:`MAX_CALIBRATION_VALUES`). A
 value out of range, a repeated list item or a study too big to hold raises
@@ -268,17 +269,13 @@ class ValidationConfig(ControllerConfig):
     method: Annotated[str, _METHOD["method"]] = AdaptiveUpdate.name
     min_mass: Annotated[float, _METHOD["min_mass"]] = 1.0
     emission_pseudocounts: Annotated[float, _METHOD["emission_pseudocounts"]] = 300.0
-    weak_model: Annotated[str, _FIT["weak_model"]] = FitSettings.weak_model
-    weak_hit_prob: Annotated[float, _FIT["weak_hit_prob"]] = FitSettings.weak_hit_prob
+    fit: Annotated[FitSettings, Composed()] = FitSettings()
+    """How the Control model and the weak sensors' table are fitted (its keys read
+    from the study's table beside the others)."""
     trust_cameras: Annotated[bool, Key(bool, Flag(), "use the camera files as recorded (no "
                                        "audit remap)")] = False
     annotator: Annotated[int, Key(int, Interval(0, 99), "which location_<annotator>.csv "
                                   "labels the data")] = 0
-    min_std_db: Annotated[float, _FIT["min_std_db"]] = FitSettings.min_std_db
-    smoothing: Annotated[float, _FIT["smoothing"]] = FitSettings.smoothing
-    missing: Annotated[str, _FIT["missing"]] = FitSettings.missing
-    hear_prior: Annotated[float, _FIT["hear_prior"]] = FitSettings.hear_prior
-    std_prior: Annotated[float, _FIT["std_prior"]] = FitSettings.std_prior
     duty_cycles: Annotated[bool, Key(bool, Flag(), "the controller's peers beside the "
                                      "policies: each learning policy's duty cycle at its "
                                      "energy in the same run and always-on and "
@@ -298,11 +295,6 @@ class ValidationConfig(ControllerConfig):
                 f"play_seconds ({self.play_seconds}) must be at least one window "
                 f"({self.window_seconds} s)")
         play_windows_of(self.play_seconds, self.window_seconds)
-
-    def fit_settings(self) -> FitSettings:
-        """How the Control model and the weak sensors' table are fitted."""
-        values = flat_values(self)
-        return FitSettings(**{k: values[k] for k in FIT_RANGES})
 
     @property
     def play_windows(self) -> int:

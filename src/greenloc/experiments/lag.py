@@ -104,7 +104,7 @@ def lag_study(data: ValidationData, config: ValidationConfig,
               lags: Sequence[int] = LAGS) -> pd.DataFrame:
     """The accuracy of each estimate per recording left out, then pooled (:data:`COLUMNS`).
 
-    ``config`` gives the fit (:meth:`ValidationConfig.fit_settings`) and the plays
+    ``config`` gives the fit (:attr:`ValidationConfig.fit`) and the plays
     (``play_windows``); its scenario is replaced by leave-one-out.
     """
     if not lags or any(isinstance(lag, bool) or int(lag) != lag or lag < 0 for lag in lags):

@@ -171,7 +171,7 @@ def fit_train(train: Sequence[StreamSequence], n_states: int,
     """The Control model and the weak sensors' table fitted on the training sequences'
     labels (:func:`greenloc.localiser.fit_starting_model`)."""
     return fit_starting_model([s.rss_dbm for s in train], [s.labels for s in train],
-                              [s.weak_states for s in train], n_states, config.fit_settings())
+                              [s.weak_states for s in train], n_states, config.fit)
 
 
 # --------------------------------------------------------------------------- a run
@@ -303,7 +303,7 @@ def fit_in_sample(sequence: StreamSequence, n_states: int,
     (``err_underlying_m``), never used by the system.
     """
     return fit_model_family([sequence.rss_dbm], [sequence.labels], n_states,
-                            config.fit_settings())
+                            config.fit)
 
 
 def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
@@ -746,8 +746,8 @@ def validation_notes(records: pd.DataFrame, data: ValidationData,
             + (f" (label mode {c.label_mode}, oracle weight {c.oracle_weight:g}, emission "
                f"pseudo-counts {c.emission_pseudocounts:g}, min mass {c.min_mass:g})"
                if c.method == "paper" else "")
-            + f", weak-sensor (PIR) model {c.weak_model}"
-            + (f" (hit probability {c.weak_hit_prob:g})" if c.weak_model == "symmetric"
+            + f", weak-sensor (PIR) model {c.fit.weak_model}"
+            + (f" (hit probability {c.fit.weak_hit_prob:g})" if c.fit.weak_model == "symmetric"
                else "")
             + (", cameras trusted as recorded" if c.trust_cameras else "")
             + (f", training {','.join(c.train_sequences)}" if c.train_sequences else
