@@ -9,6 +9,7 @@ same rules as one read from a file.
 
 from __future__ import annotations
 
+import bisect
 import copy
 import math
 import numbers
@@ -18,7 +19,7 @@ import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import InitVar, dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, TypeVar
 
 import numpy as np
 import tomli_w
@@ -26,12 +27,28 @@ from numpy.typing import NDArray
 
 from greenloc.atomic import write_text
 from greenloc.energy import ACTUATOR_TYPES
-from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
 from greenloc.errors import GreenlocError
+from greenloc.home.entries import (
+    AP_COORDINATE,
+    COORD_LIMIT_M,
+    POWER_LIMITS,
+    AccessPointEntry,
+    CsvName,
+    Finite,
+    LocationEntry,
+    OracleEntry,
+    checked,
+    checked_by,
+    read_entry,
+)
+from greenloc.home.entries import NAMED_ACTUATORS as NAMED_ACTUATORS  # the format's, re-exported
+from greenloc.home.entries import ORACLE_KINDS as ORACLE_KINDS  # the format's, re-exported
+from greenloc.home.entries import SENSOR_TYPES as SENSOR_TYPES  # the format's, re-exported
 from greenloc.home.recording import House
 from greenloc.settings import Interval, Key, flat_keys, settings
 
 FloatArray = NDArray[np.float64]
+T = TypeVar("T")
 
 SCHEMA_VERSION = 1
 """The schema version this greenloc writes."""
@@ -39,34 +56,17 @@ SUPPORTED_SCHEMA_VERSIONS = (1,)
 """The schema versions this greenloc reads."""
 DEPLOYMENT_FILE = "deployment.toml"
 """The file name of a deployment description inside a deployment folder."""
-ORACLE_KINDS = ("hard", "weak")
-"""``hard``: labels a window with its location (a camera, say); ``weak``: evidence for
-re-estimation only (a motion sensor, a door contact, ...)."""
-SENSOR_TYPES = ENERGY_SENSOR_TYPES
-"""The physical sensor types an oracle may be (``Oracle.sensor``): those with default
-power figures in ``greenloc.energy.SENSOR_DEFAULTS``, the one list a new type is added
-to. ``"camera"``: a camera with its person detector; ``"pir"``: a passive-infrared
-motion sensor; ``"door"``: a door or window contact sensor."""
 DEFAULT_SENSOR = {"hard": "camera", "weak": "pir"}
 """The sensor type of an oracle that gives none, by its kind."""
 
 _TOP_KEYS = ("schema_version", "name", "timing", "locations", "access_points", "oracles",
              "controller", "method", "live")
-_LOCATION_KEYS = ("name", "x", "y", "z", "floor")
-_AP_KEYS = ("name", "position")
-_ORACLE_KEYS = ("name", "kind", "sensor", "covers", "active_w", "standby_w", "switch_on_j",
-                "actuator")
-_POWER_KEYS = ("active_w", "standby_w", "switch_on_j")
+_POWER_KEYS = tuple(POWER_LIMITS)
 _TIMING_KEYS = ("window_seconds", "play_seconds")
-_FORBIDDEN_IN_NAMES = re.compile(r'[,"\r\n]')
 _RESERVED_AP_NAMES = ("t",)
 _PLAY_TOL = 1e-9
-COORD_LIMIT_M = 1e5
-"""Largest magnitude of a coordinate (a location's point, an AP's position), in metres:
-100 km, beyond any house, far below an overflow of the distances."""
-POWER_LIMITS = {"active_w": 1e4, "standby_w": 1e4, "switch_on_j": 1e7}
-"""Largest power figures of an oracle (10 kW on or off, 10 MJ per switch-on): beyond
-any sensor, far below an overflow of the energy sums."""
+_TIMING_NUMBER = Finite()  # the type of a [timing] length; its range is Timing's
+_DEPLOYMENT_NAME = CsvName("name")
 
 
 # ----------------------------------------------------------------------------- timing
@@ -101,10 +101,6 @@ def play_windows(play_seconds: float, window_seconds: float) -> int:
 
 # ----------------------------------------------------------------------------- actuators
 
-NAMED_ACTUATORS = tuple(a for a in ACTUATOR_TYPES if a != "switch")
-"""The actuators an oracle names alone (``actuator = "frigate_detect"``); any other is a
-switch (a plug), described by its table or a convention's name, which the live service
-reads (``greenloc.live.switches``)."""
 SWITCH_PRESET_NAMES = ("tasmota", "zigbee2mqtt")
 """The firmware conventions a switch may be named by (``{ type = "tasmota", device = ...
 }``); the live service expands each into its MQTT topics (``greenloc.live.switches``).
@@ -144,25 +140,6 @@ def check_actuator(actuator: str, switch: object, kind: str, sensor: str, where:
         raise GreenlocError(f"{where}: actuator type must be one of "
                             f"{', '.join(map(repr, ACTUATOR_TYPES))} (or a switch preset "
                             f"{', '.join(map(repr, SWITCH_PRESET_NAMES))}), got {name!r}")
-
-
-def _actuator(value: object, where: str) -> tuple[str, str | dict[str, Any] | None]:
-    """An ``actuator`` value of ``deployment.toml``: its type and, for a switch, the value
-    as written (a convention's name or a table, read by the live service)."""
-    if isinstance(value, str):
-        return (value, None) if value in NAMED_ACTUATORS else ("switch", value)
-    if not isinstance(value, dict):
-        raise GreenlocError(f"{where}: actuator must be a type name or a table, got {value!r}")
-    kind = value.get("type")
-    if not isinstance(kind, str):
-        raise GreenlocError(f"{where}: actuator needs a type (a name), got {kind!r}")
-    if kind in NAMED_ACTUATORS:
-        others = sorted(k for k in value if k != "type")
-        if others:
-            raise GreenlocError(f"{where}: actuator {kind!r} takes no other key, got "
-                                f"{', '.join(others)}")
-        return kind, None
-    return "switch", copy.deepcopy(value)
 
 
 # ----------------------------------------------------------------------------- parts
@@ -217,7 +194,7 @@ class Oracle:
             raise GreenlocError(f"oracle {self.name!r}: covers must be a sequence of location "
                                 f"names, not the string {self.covers!r}")
         object.__setattr__(self, "covers", tuple(self.covers))
-        if self.sensor == "" and self.kind in DEFAULT_SENSOR:
+        if self.sensor == "" and isinstance(self.kind, str) and self.kind in DEFAULT_SENSOR:
             object.__setattr__(self, "sensor", DEFAULT_SENSOR[self.kind])
         if self.actuator == "":
             object.__setattr__(self, "actuator", default_actuator(self.kind, self.sensor))
@@ -280,25 +257,33 @@ class _Locator:
         self.source = source
         self._headers: list[tuple[str, bool, int]] = []  # (name, is array, 0-based line)
         self._lines = text.splitlines() if text is not None else []
+        self._key_lines: dict[str, list[int]] = {}  # key -> 0-based lines of "key ="
         for i, line in enumerate(self._lines):
             m = self._HEADER.match(line)
             if m:
                 self._headers.append((m.group(2), m.group(1) == "[[", i))
+            head, eq, _ = line.partition("=")
+            if eq:
+                self._key_lines.setdefault(head.strip(), []).append(i)
+        self._starts = [line for _, _, line in self._headers]
+        self._sections: dict[tuple[str, bool], list[int]] = {}  # header indices by name
+        for k, (name, is_array, _) in enumerate(self._headers):
+            self._sections.setdefault((name, is_array), []).append(k)
 
     def _section(self, table: str | None, index: int | None) -> tuple[int, int] | None:
         """0-based line range [first, stop) of a section (the top level for None)."""
         if not self._lines:
             return None
-        starts = [line for _, _, line in self._headers]
+        starts = self._starts
         if table is None:
             return 0, starts[0] if starts else len(self._lines)
         if index is None:
-            found = [k for k, (n, arr, _) in enumerate(self._headers) if n == table and not arr]
+            found = self._sections.get((table, False), [])
             if len(found) != 1:
                 return None
             k = found[0]
         else:
-            found = [k for k, (n, arr, _) in enumerate(self._headers) if n == table and arr]
+            found = self._sections.get((table, True), [])
             if index >= len(found):
                 return None
             k = found[index]
@@ -313,15 +298,23 @@ class _Locator:
             return None
         first, stop = span
         if key is not None:
-            pattern = re.compile(rf"^\s*{re.escape(key)}\s*=")
-            for i in range(first, stop):
-                if pattern.match(self._lines[i]):
-                    return i + 1
+            line = self._key_line(key, first, stop)
+            if line is not None:
+                return line + 1
             if table is None:  # a top-level key written as a [table] or [[table]] header
                 for name, _, line in self._headers:
                     if name == key:
                         return line + 1
         return first + 1 if table is not None else None
+
+    def _key_line(self, key: str, first: int, stop: int) -> int | None:
+        """The first 0-based line in [first, stop) that sets ``key`` (``key = ...``)."""
+        if "=" in key or key != key.strip():  # not found by the split at "="
+            pattern = re.compile(rf"^\s*{re.escape(key)}\s*=")
+            return next((i for i in range(first, stop) if pattern.match(self._lines[i])), None)
+        lines = self._key_lines.get(key, [])
+        at = bisect.bisect_left(lines, first)
+        return lines[at] if at < len(lines) and lines[at] < stop else None
 
     def __call__(self, table: str | None, index: int | None = None, key: str | None = None,
                  label: str | None = None, *, short: bool = False) -> str:
@@ -353,31 +346,6 @@ def _check_keys(table: Mapping[str, Any], allowed: Sequence[str], where: Where,
         raise GreenlocError(
             f"{where(section, index, unknown[0], label)}: unknown key(s) "
             f"{', '.join(map(repr, unknown))}; valid keys: {', '.join(allowed)}")
-
-
-def _check_name(value: object, where: str, what: str) -> str:
-    """A name usable as a CSV field and column: non-empty text, no comma, quote or
-    line break, no surrounding spaces."""
-    if not isinstance(value, str) or not value:
-        raise GreenlocError(f"{where}: {what} must be a non-empty string, got {value!r}")
-    if value != value.strip() or _FORBIDDEN_IN_NAMES.search(value):
-        raise GreenlocError(
-            f"{where}: {what} {value!r} must not start or end with spaces nor hold a comma, "
-            "a double quote or a line break (it is written into CSV files)")
-    return value
-
-
-def _number(value: object, where: str, what: str, *, minimum: float | None = None,
-            limit: float | None = None) -> float:
-    """A finite number, >= ``minimum`` and of magnitude <= ``limit`` when given."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise GreenlocError(f"{where}: {what} must be a finite number, got {value!r}")
-    if minimum is not None and value < minimum:
-        raise GreenlocError(f"{where}: {what} must be >= {minimum}, got {value!r}")
-    if limit is not None and abs(value) > limit:
-        low = f"{minimum:g}" if minimum is not None else f"-{limit:g}"
-        raise GreenlocError(f"{where}: {what} must be in [{low}, {limit:g}], got {value!r}")
-    return float(value)
 
 
 def _table(doc: Mapping[str, Any], key: str, where: str) -> dict[str, Any]:
@@ -597,7 +565,7 @@ def _unique(names: Sequence[str], table: str, where: Where) -> None:
 
 def _check_deployment(d: Deployment, where: Where) -> None:
     """The rules that tie the parts of a deployment together."""
-    _check_name(d.name, where(None, key="name"), "name")
+    checked_by(_DEPLOYMENT_NAME, "name", d.name, where(None, key="name"))
     if not d.locations:
         raise GreenlocError(f"{where(None)}: no location; a deployment needs at least one "
                             "[[locations]] entry")
@@ -605,14 +573,14 @@ def _check_deployment(d: Deployment, where: Where) -> None:
         raise GreenlocError(f"{where(None)}: no access point; a deployment needs at least one "
                             "[[access_points]] entry")
     for i, name in enumerate(d.locations):
-        _check_name(name, where("locations", i, "name"), "location name")
+        checked(LocationEntry, "name", name, where("locations", i, "name"))
     for i, name in enumerate(d.ap_names):
-        _check_name(name, where("access_points", i, "name"), "access point name")
+        checked(AccessPointEntry, "name", name, where("access_points", i, "name"))
         if name in _RESERVED_AP_NAMES:
             raise GreenlocError(f"{where('access_points', i, 'name')}: {name!r} cannot name an "
                                 "access point (it is the time column of rss.csv)")
     for i, o in enumerate(d.oracles):
-        _check_name(o.name, where("oracles", i, "name"), "oracle name")
+        checked(OracleEntry, "name", o.name, where("oracles", i, "name"))
     if len(d.floors) != len(d.locations) or not all(isinstance(f, str) for f in d.floors):
         raise GreenlocError(f"{where(None)}: floors must list one floor name (text, \"\" for "
                             "none) per location")
@@ -625,22 +593,14 @@ def _check_deployment(d: Deployment, where: Where) -> None:
             raise GreenlocError(f"{where('access_points', i, 'position')}: position must be "
                                 f"three finite floats (x, y, z in metres), got {pos!r}")
         for v in pos or ():
-            _number(v, where("access_points", i, "position"), "position (metres)",
-                    limit=COORD_LIMIT_M)
+            checked_by(AP_COORDINATE, "position", v, where("access_points", i, "position"))
     _unique(d.locations, "locations", where)
     _unique(d.ap_names, "access_points", where)
     _unique([o.name for o in d.oracles], "oracles", where)
     known = set(d.locations)
     for i, o in enumerate(d.oracles):
-        at = where("oracles", i, "kind", o.name)
-        if o.kind not in ORACLE_KINDS:
-            raise GreenlocError(f"{at}: kind must be one of {', '.join(map(repr, ORACLE_KINDS))}, "
-                                f"got {o.kind!r}")
-        if o.sensor not in SENSOR_TYPES:
-            raise GreenlocError(
-                f"{where('oracles', i, 'sensor', o.name)}: sensor must be one of "
-                f"{', '.join(map(repr, SENSOR_TYPES))} (the physical sensor type), "
-                f"got {o.sensor!r}")
+        checked(OracleEntry, "kind", o.kind, where("oracles", i, "kind", o.name))
+        checked(OracleEntry, "sensor", o.sensor, where("oracles", i, "sensor", o.name))
         at = where("oracles", i, "covers", o.name)
         if not o.covers:
             raise GreenlocError(f"{at}: covers must list at least one location")
@@ -657,12 +617,26 @@ def _check_deployment(d: Deployment, where: Where) -> None:
                 f"{len(o.covers)} ({', '.join(o.covers)}); describe it as one hard oracle per "
                 "location, or merge those locations into one")
         for key in _POWER_KEYS:
-            value = getattr(o, key)
-            if value is not None:
-                _number(value, where("oracles", i, key, o.name), key, minimum=0.0,
-                        limit=POWER_LIMITS[key])
+            if getattr(o, key) is not None:
+                checked(OracleEntry, key, getattr(o, key), where("oracles", i, key, o.name))
         check_actuator(o.actuator, o.switch, o.kind, o.sensor,
                        where("oracles", i, "actuator", o.name))
+
+
+def _read_entries(doc: Mapping[str, Any], cls: type[T], table: str, where: Where, *,
+                  required: bool) -> list[T]:
+    """The entries of an array of tables, each read by its model ``cls``; a refusal names
+    the file, the line of the key and the entry (its name, or its number). A name is
+    named by its number, as the checks of a deployment built in Python name it."""
+    out = []
+    for i, entry in enumerate(_entries(doc, table, where(None), required=required)):
+        label = entry.get("name") if isinstance(entry.get("name"), str) else None
+        _check_keys(entry, list(flat_keys(cls)), where, table, i, label)
+        out.append(read_entry(
+            cls, entry, lambda k, i=i, label=label: where(  # type: ignore[misc]
+                table, i, k, None if k == "name" else label),
+            where(table, i, None, label)))
+    return out
 
 
 def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
@@ -702,86 +676,28 @@ def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
 
     timing_doc = _table(doc, "timing", where("timing"))
     _check_keys(timing_doc, _TIMING_KEYS, where, "timing")
-    timing_values = {k: _number(timing_doc[k], where("timing", key=k), k)
+    timing_values = {k: checked_by(_TIMING_NUMBER, k, timing_doc[k], where("timing", key=k))
                      for k in _TIMING_KEYS if k in timing_doc}
     try:
         timing = Timing(**timing_values)
     except GreenlocError as exc:
         raise GreenlocError(f"{where('timing')}: {str(exc).removeprefix('timing: ')}") from None
 
-    names: list[str] = []
-    coords: list[list[float]] = []
-    floors: list[str] = []
-    for i, entry in enumerate(_entries(doc, "locations", where(None), required=True)):
-        label = entry.get("name") if isinstance(entry.get("name"), str) else None
-        at = where("locations", i, None, label)
-        _check_keys(entry, _LOCATION_KEYS, where, "locations", i, label)
-        for key in ("name", "x", "y", "z"):
-            if key not in entry:
-                raise GreenlocError(f"{at}: missing key {key!r} (a location needs name, x, y "
-                                    "and z in metres)")
-        names.append(entry["name"])
-        coords.append([_number(entry[k], where("locations", i, k, label), f"{k} (metres)",
-                               limit=COORD_LIMIT_M) for k in ("x", "y", "z")])
-        floor = entry.get("floor", "")
-        if not isinstance(floor, str):
-            raise GreenlocError(f"{where('locations', i, 'floor', label)}: floor must be a "
-                                f"string, got {floor!r}")
-        floors.append(floor)
-
-    ap_names: list[str] = []
-    ap_positions: list[tuple[float, float, float] | None] = []
-    for i, entry in enumerate(_entries(doc, "access_points", where(None), required=True)):
-        label = entry.get("name") if isinstance(entry.get("name"), str) else None
-        at = where("access_points", i, None, label)
-        _check_keys(entry, _AP_KEYS, where, "access_points", i, label)
-        if "name" not in entry:
-            raise GreenlocError(f"{at}: missing key 'name'")
-        ap_names.append(entry["name"])
-        pos = entry.get("position")
-        if pos is None:
-            ap_positions.append(None)
-            continue
-        at = where("access_points", i, "position", label)
-        if not isinstance(pos, list) or len(pos) != 3:
-            raise GreenlocError(f"{at}: position must be [x, y, z] in metres, got {pos!r}")
-        x, y, z = (_number(v, at, "position (metres)", limit=COORD_LIMIT_M) for v in pos)
-        ap_positions.append((x, y, z))
-
-    oracles: list[Oracle] = []
-    for i, entry in enumerate(_entries(doc, "oracles", where(None), required=False)):
-        label = entry.get("name") if isinstance(entry.get("name"), str) else None
-        at = where("oracles", i, None, label)
-        _check_keys(entry, _ORACLE_KEYS, where, "oracles", i, label)
-        for key in ("name", "kind", "covers"):
-            if key not in entry:
-                raise GreenlocError(f"{at}: missing key {key!r} (an oracle needs name, kind "
-                                    "and covers)")
-        covers = entry["covers"]
-        if not isinstance(covers, list) or not all(isinstance(c, str) for c in covers):
-            raise GreenlocError(f"{where('oracles', i, 'covers', label)}: covers must be a list "
-                                f"of location names, got {covers!r}")
-        power = {k: _number(entry[k], where("oracles", i, k, label), k, minimum=0.0,
-                            limit=POWER_LIMITS[k]) for k in _POWER_KEYS if k in entry}
-        sensor = entry.get("sensor", "")
-        if not isinstance(sensor, str) or ("sensor" in entry and sensor == ""):
-            raise GreenlocError(
-                f"{where('oracles', i, 'sensor', label)}: sensor must be one of "
-                f"{', '.join(map(repr, SENSOR_TYPES))} (the physical sensor type), "
-                f"got {sensor!r}")
-        actuator, switch = (_actuator(entry["actuator"], where("oracles", i, "actuator", label))
-                            if "actuator" in entry else ("", None))
-        oracles.append(Oracle(name=entry["name"], kind=entry["kind"], covers=tuple(covers),
-                              sensor=sensor, actuator=actuator, switch=switch, **power))
-
+    locations = _read_entries(doc, LocationEntry, "locations", where, required=True)
+    aps = _read_entries(doc, AccessPointEntry, "access_points", where, required=True)
+    oracles = [Oracle(name=o.name, kind=o.kind, covers=o.covers, sensor=o.sensor,
+                      actuator=o.actuator[0], switch=o.actuator[1],
+                      **{k: getattr(o, k) for k in _POWER_KEYS if getattr(o, k) is not None})
+               for o in _read_entries(doc, OracleEntry, "oracles", where, required=False)]
     controller = _table(doc, "controller", where(None))
     method = _table(doc, "method", where(None))
     live = _table(doc, "live", where(None))
     return Deployment(
-        name=doc["name"], locations=tuple(names), coords_m=np.array(coords, dtype=np.float64),
-        floors=tuple(floors), ap_names=tuple(ap_names), ap_positions_m=tuple(ap_positions),
-        oracles=tuple(oracles), timing=timing, controller=controller, method=method, live=live,
-        _where=where)
+        name=doc["name"], locations=tuple(e.name for e in locations),
+        coords_m=np.array([[e.x, e.y, e.z] for e in locations], dtype=np.float64),
+        floors=tuple(e.floor for e in locations), ap_names=tuple(e.name for e in aps),
+        ap_positions_m=tuple(e.position for e in aps), oracles=tuple(oracles), timing=timing,
+        controller=controller, method=method, live=live, _where=where)
 
 
 def deployment_path(path: str | os.PathLike[str]) -> Path:
