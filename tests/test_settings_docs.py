@@ -15,6 +15,8 @@ import pytest
 
 from greenloc.controller import KEY_ALIASES, ControllerTable
 from greenloc.experiments.config import ValidationConfig
+from greenloc.home.deployment import Timing
+from greenloc.home.entries import ENTRY_DEFAULTS, AccessPointEntry, LocationEntry, OracleEntry
 from greenloc.live.config import LiveConfig
 from greenloc.settings import markdown_table, replace_block
 
@@ -26,6 +28,11 @@ TABLES: dict[tuple[str, str], Callable[[], str]] = {
         lambda: markdown_table(ValidationConfig, notes=_OLD_NAMES),
     ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
     ("docs/live.md", "live"): lambda: markdown_table(LiveConfig),
+    ("docs/format.md", "timing"): lambda: markdown_table(Timing),
+    ("docs/format.md", "locations"): lambda: markdown_table(LocationEntry, defaults=ENTRY_DEFAULTS),
+    ("docs/format.md", "access_points"):
+        lambda: markdown_table(AccessPointEntry, defaults=ENTRY_DEFAULTS),
+    ("docs/format.md", "oracles"): lambda: markdown_table(OracleEntry, defaults=ENTRY_DEFAULTS),
 }
 """(doc file, block name) -> the table the block holds."""
 

@@ -571,18 +571,29 @@ def default_text(value: Any) -> str:
 
 
 def markdown_table(cls: type, notes: Mapping[str, str] | None = None,
-                   skip: Sequence[str] = ()) -> str:
+                   skip: Sequence[str] = (), defaults: Mapping[str, str] | None = None) -> str:
     """The docs' table of a model's keys: key, type, default, range and doc, in order;
-    ``notes`` adds words after a key's doc (an old name it is read by, say)."""
-    defaults = flat_values(cls())
+    ``notes`` adds words after a key's doc (an old name it is read by, say), ``defaults``
+    says some defaults in words (one that depends on other keys); a key without a
+    default reads ``required``."""
+    default_texts = {**_default_texts(cls), **(defaults or {})}
     rows = ["| key | type | default | range | meaning |", "|---|---|---|---|---|"]
     for name, key in flat_keys(cls).items():
         if name in skip:
             continue
         doc = key.doc + (notes or {}).get(name, "")
-        rows.append(f"| `{name}` | {key.type_text} | {default_text(defaults[name])} | "
+        rows.append(f"| `{name}` | {key.type_text} | {default_texts[name]} | "
                     f"{key.range_text} | {doc} |")
     return "\n".join(rows)
+
+
+def _default_texts(cls: type) -> dict[str, str]:
+    """Each key's default as the docs show it (``required`` for a key without one)."""
+    fields = cls.__pydantic_fields__  # type: ignore[attr-defined]
+    if not any(info.is_required() for info in fields.values()):
+        return {k: default_text(v) for k, v in flat_values(cls()).items()}
+    return {name: "required" if info.is_required() else default_text(info.default)
+            for name, info in fields.items()}
 
 
 def replace_block(text: str, name: str, block: str) -> str:
