@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from greenloc.controller import KEY_ALIASES, ControllerTable
-from greenloc.experiments.config import ValidationConfig
+from greenloc.experiments.config import SimulationConfig, ValidationConfig
 from greenloc.home.deployment import Timing
 from greenloc.home.entries import ENTRY_DEFAULTS, AccessPointEntry, LocationEntry, OracleEntry
 from greenloc.live.config import LiveConfig
@@ -22,10 +22,20 @@ from greenloc.settings import markdown_table, replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
 _OLD_NAMES = {new: f"; `{old}` is read as its old name" for old, new in KEY_ALIASES.items()}
+_SIMULATION_NOTES = {
+    "agent": " (`q-learning`: the authors' code)",
+    "method_options": " (`[simulation.method_options]`)",
+    "sensitivity_dbm": " (`simulation.md`, \"Receiver sensitivity\")",
+    "missing": "; here the simulated models' family: `hear` needs `sensitivity_dbm`",
+    "hear_prior": " (with `missing = \"hear\"`)",
+}
+"""What the simulation's table says beside a key's own doc."""
 
 TABLES: dict[tuple[str, str], Callable[[], str]] = {
     ("docs/validation.md", "ValidationConfig"):
         lambda: markdown_table(ValidationConfig, notes=_OLD_NAMES),
+    ("docs/study.md", "SimulationConfig"):
+        lambda: markdown_table(SimulationConfig, notes=_SIMULATION_NOTES),
     ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
     ("docs/live.md", "live"): lambda: markdown_table(LiveConfig),
     ("docs/format.md", "timing"): lambda: markdown_table(Timing),
