@@ -62,7 +62,6 @@ DEFAULT_SENSOR = {"hard": "camera", "weak": "pir"}
 _TOP_KEYS = ("schema_version", "name", "timing", "locations", "access_points", "oracles",
              "controller", "method", "live")
 _POWER_KEYS = tuple(POWER_LIMITS)
-_TIMING_KEYS = ("window_seconds", "play_seconds")
 _RESERVED_AP_NAMES = ("t",)
 _PLAY_TOL = 1e-9
 _TIMING_NUMBER = Finite()  # the type of a [timing] length; its range is Timing's
@@ -675,9 +674,9 @@ def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
         raise GreenlocError(f"{where(None)}: no name; give the deployment a name = \"...\"")
 
     timing_doc = _table(doc, "timing", where("timing"))
-    _check_keys(timing_doc, _TIMING_KEYS, where, "timing")
+    _check_keys(timing_doc, list(TIMING_RANGES), where, "timing")
     timing_values = {k: checked_by(_TIMING_NUMBER, k, timing_doc[k], where("timing", key=k))
-                     for k in _TIMING_KEYS if k in timing_doc}
+                     for k in TIMING_RANGES if k in timing_doc}
     try:
         timing = Timing(**timing_values)
     except GreenlocError as exc:
