@@ -21,7 +21,16 @@ from greenloc.controller import (
     read_settings,
 )
 from greenloc.errors import GreenlocError
-from greenloc.experiments.config import RANGES, SimulationConfig, ValidationConfig, build_config
+from greenloc.experiments.config import (
+    OPTION_RANGES,
+    RANGES,
+    AuditOptions,
+    ExecutionOptions,
+    SimulationConfig,
+    ValidationConfig,
+    build_config,
+)
+from greenloc.home.audit_result import DEFAULT_MIN_SHARE, DEFAULT_MIN_WINDOWS
 from greenloc.localiser import FitSettings
 from greenloc.settings import flat_keys, flat_values, read
 
@@ -120,3 +129,29 @@ def test_the_options_are_made_from_the_keys() -> None:
         assert key.doc[1:] in " ".join(text.split()), name
     text = CliRunner().invoke(main, ["validate", "--help"], terminal_width=200).output
     assert "--weak-model, --pir-model" in text and "--trust-cameras" in text
+
+
+def test_the_execution_and_audit_options_are_made_from_their_models() -> None:
+    assert OPTION_RANGES == {"workers": flat_keys(ExecutionOptions)["workers"],
+                             "min_windows": flat_keys(AuditOptions)["min_windows"],
+                             "min_share": flat_keys(AuditOptions)["min_share"]}
+    assert flat_keys(AuditOptions)["window_seconds"] is RANGES["window_seconds"]
+    assert (AuditOptions().min_windows, AuditOptions().min_share) == (
+        DEFAULT_MIN_WINDOWS, DEFAULT_MIN_SHARE)
+    text = " ".join(CliRunner().invoke(main, ["sphere-audit", "--help"],
+                                       terminal_width=200).output.split())
+    assert f"a remap (default {DEFAULT_MIN_WINDOWS})." in text
+    assert f"room needs (default {DEFAULT_MIN_SHARE:g})." in text
+    text = " ".join(CliRunner().invoke(main, ["simulate", "--help"],
+                                       terminal_width=200).output.split())
+    assert "--workers INTEGER Local worker processes (none: one per core)." in text
+
+
+@given(st.integers(min_value=-10**6, max_value=10**6))
+def test_workers_is_taken_exactly_when_in_its_range(workers: int) -> None:
+    if 1 <= workers <= 256:
+        assert build_config(ExecutionOptions, None, {"workers": workers}).workers == workers
+    else:
+        with pytest.raises(GreenlocError) as info:
+            build_config(ExecutionOptions, None, {"workers": workers})
+        assert str(info.value) == f"workers must be >= 1 and <= 256, got {workers}"

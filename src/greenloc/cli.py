@@ -20,10 +20,11 @@ from greenloc.controller import KEY_ALIASES, ControllerTable
 from greenloc.datasets import ENV_VAR
 from greenloc.errors import GreenlocError
 from greenloc.experiments.config import (
+    AuditOptions,
+    ExecutionOptions,
     SimulationConfig,
     ValidationConfig,
     build_config,
-    check_value,
     read_section,
 )
 from greenloc.settings import default_text, flat_keys, flat_values
@@ -116,11 +117,6 @@ class _PathType(click.Path):
 _PATH = _PathType(path_type=Path)
 
 
-def _checked(name: str, value: Any) -> Any:
-    """A command-line value checked against its documented range (None passes)."""
-    return None if value is None else check_value(name, value)
-
-
 def _distinct(option: str, values: Sequence[Any]) -> None:
     twice = sorted({str(v) for v in values if list(values).count(v) > 1})
     if twice:
@@ -148,8 +144,7 @@ def _show_warning(message: Warning | str, category: type[Warning], filename: str
 
 
 def _execution_options(fn: Any) -> Any:
-    fn = click.option("--workers", type=int, default=None,
-                      help="Local worker processes (default: all cores).")(fn)
+    fn = _options_of(ExecutionOptions, ("workers",))(fn)
     fn = click.option("--dask-scheduler", "dask_scheduler", default=None, metavar="ADDRESS",
                       help="Run the tasks on an existing Dask cluster (e.g. tcp://host:8786).")(fn)
     fn = click.option("--no-progress", is_flag=True, help="Hide the progress bar.")(fn)
@@ -161,7 +156,7 @@ def _check_execution(workers: int | None, dask_scheduler: str | None) -> None:
     reached once: a study's folder is not begun for a cluster that cannot run it)."""
     from greenloc.experiments.runner import check_scheduler
 
-    _checked("workers", workers)
+    build_config(ExecutionOptions, None, {"workers": workers})
     if dask_scheduler is not None:
         if workers is not None:
             raise GreenlocError("--workers sets the local worker processes; with "
@@ -171,7 +166,10 @@ def _check_execution(workers: int | None, dask_scheduler: str | None) -> None:
 
 
 def _help(doc: str, default: Any) -> str:
-    """An option's help: its key's doc, then its default as the docs show it."""
+    """An option's help: its key's doc, then its default as the docs show it (none for
+    an optional key that is off by default: its doc says what that means)."""
+    if default is None:
+        return f"{doc[:1].upper()}{doc[1:]}."
     if isinstance(default, tuple):
         shown = ",".join(map(str, default)) or "none"
     else:
@@ -576,35 +574,21 @@ def convert_sphere(src: Path, dst: Path, sequences: tuple[str, ...],
 
 @main.command("sphere-audit")
 @click.argument("path", type=_PATH, required=False)
-@click.option("--window-seconds", type=float, default=1.0, show_default=True,
-              help="Window length in seconds.")
-@click.option("--min-windows", type=int, default=None,
-              help="Labelled detection windows a camera needs before a remap (default 30).")
-@click.option("--min-share", type=float, default=None,
-              help="Share of them the majority room needs (default 0.5).")
-def sphere_audit(path: Path | None, window_seconds: float, min_windows: int | None,
+@_options_of(AuditOptions, ("window_seconds", "min_windows", "min_share"))
+def sphere_audit(path: Path | None, window_seconds: float | None, min_windows: int | None,
                  min_share: float | None) -> None:
     """Audit each camera of every labelled SPHERE sequence against the room labels.
 
     PATH is the data folder (default: $GREENLOC_SPHERE). Prints, per sequence and
     camera, the agreement with the labels and the remap that it implies.
     """
-    from greenloc.datasets import (
-        DEFAULT_MIN_SHARE,
-        DEFAULT_MIN_WINDOWS,
-        format_audit,
-        load_sphere,
-        sphere_root,
-    )
+    from greenloc.datasets import format_audit, load_sphere, sphere_root
 
-    check_value("window_seconds", window_seconds)
-    _checked("min_windows", min_windows)
-    _checked("min_share", min_share)
+    audit: AuditOptions = build_config(AuditOptions, None, {
+        "window_seconds": window_seconds, "min_windows": min_windows, "min_share": min_share})
     root = sphere_root(path)
-    recs = load_sphere(root, window_s=window_seconds, audit_cameras=True,
-                       min_audit_windows=DEFAULT_MIN_WINDOWS if min_windows is None
-                       else min_windows,
-                       min_audit_share=DEFAULT_MIN_SHARE if min_share is None else min_share)
+    recs = load_sphere(root, window_s=audit.window_seconds, audit_cameras=True,
+                       min_audit_windows=audit.min_windows, min_audit_share=audit.min_share)
     audits = [r.camera_audit for r in recs if r.is_labelled and r.camera_audit is not None]
     if not audits:
         raise GreenlocError(f"{root}: no labelled sequence to audit")

@@ -31,6 +31,7 @@ from greenloc.controller import (
     check_method,
 )
 from greenloc.errors import GreenlocError
+from greenloc.home.audit_result import DEFAULT_MIN_SHARE, DEFAULT_MIN_WINDOWS
 from greenloc.home.deployment import TIMING_RANGES
 from greenloc.home.deployment import play_windows as play_windows_of
 from greenloc.localiser import FitSettings
@@ -59,20 +60,41 @@ from greenloc.settings import (
 from greenloc.sim.radio import SENSITIVITY_RANGE_DBM
 
 __all__ = ["MAX_CALIBRATION_VALUES", "MAX_PLAY_VALUES", "MAX_RECORDS", "OPTION_RANGES",
-           "RANGES", "ControllerConfig", "SimulationConfig", "ValidationConfig",
-           "build_config", "check_value", "read_section", "read_toml", "to_toml"]
+           "RANGES", "AuditOptions", "ControllerConfig", "ExecutionOptions",
+           "SimulationConfig", "ValidationConfig", "build_config", "read_section",
+           "read_toml", "to_toml"]
 
 _SEQUENCES = Name(64, ".")
 T = TypeVar("T")
 
+
+
+@settings
+class ExecutionOptions:
+    """How a study's tasks are run: command-line options, not config keys."""
+
+    workers: Annotated[int | None, Key(int, Interval(1, 256), "local worker processes "
+                                       "(none: one per core)", optional=True)] = None
+
+
+@settings
+class AuditOptions:
+    """The options of ``greenloc sphere-audit``: the window and the evidence a camera
+    needs before the audit remaps it."""
+
+    window_seconds: Annotated[float, TIMING_RANGES["window_seconds"]] = 1.0
+    min_windows: Annotated[int, Key(int, Interval(1, 10**6), "labelled detection windows "
+                                    "a camera needs before a remap")] = DEFAULT_MIN_WINDOWS
+    min_share: Annotated[float, Key(float, Interval(0.0, 1.0, low_open=True), "share of "
+                                    "them the majority room needs")] = DEFAULT_MIN_SHARE
+
+
 OPTION_RANGES: dict[str, Key] = {
-    "workers": Key(int, Interval(1, 256), "local worker processes"),
-    "min_windows": Key(int, Interval(1, 10**6), "windows a recording needs"),
-    "min_share": Key(float, Interval(0.0, 1.0, low_open=True), "share of a recording's "
-                                                               "windows a sensor needs"),
-}
+    **flat_keys(ExecutionOptions),
+    **{k: v for k, v in flat_keys(AuditOptions).items() if k != "window_seconds"}}
 """Ranges of the command-line options that are not config keys (``--workers``;
-``--min-windows`` and ``--min-share`` of ``greenloc sphere-audit``)."""
+``--min-windows`` and ``--min-share`` of ``greenloc sphere-audit``, whose
+``--window-seconds`` is the config key's)."""
 
 MAX_RECORDS = 3_000_000
 """The most play records one study may produce: they are gathered and reported
@@ -83,18 +105,6 @@ configuration of the grid): about 50 bytes each in a worker's memory."""
 MAX_CALIBRATION_VALUES = 10**7
 """The most ``cells x aps x calibration_draws`` of a simulated calibration sample
 (the largest configuration of the grid), at 8 bytes each, a few copies."""
-
-
-def check_value(name: str, value: Any) -> Any:
-    """``value`` checked against the range of config key or option ``name``.
-
-    Returns the value in its type (a tuple for a list, a float for a real
-    number); raises :class:`GreenlocError` naming the key and its range.
-    """
-    key = RANGES.get(name) or OPTION_RANGES.get(name)
-    if key is None:
-        raise GreenlocError(f"no range is defined for {name!r}")
-    return key.check(name, value)
 
 
 def check_record_count(count: int, breakdown: str, advice: str) -> None:
