@@ -32,6 +32,7 @@ from greenloc.experiments.config import (
 )
 from greenloc.home.audit_result import DEFAULT_MIN_SHARE, DEFAULT_MIN_WINDOWS
 from greenloc.localiser import FitSettings
+from greenloc.localiser.bootstrap import MAX_SECONDS_RANGE, BootstrapRule
 from greenloc.settings import flat_keys, flat_values, read
 
 
@@ -155,3 +156,28 @@ def test_workers_is_taken_exactly_when_in_its_range(workers: int) -> None:
         with pytest.raises(GreenlocError) as info:
             build_config(ExecutionOptions, None, {"workers": workers})
         assert str(info.value) == f"workers must be >= 1 and <= 256, got {workers}"
+
+
+def test_the_bootstrap_rule_is_a_model_and_its_options_are_made_from_it() -> None:
+    keys = flat_keys(BootstrapRule)
+    assert list(keys) == ["min_windows", "max_seconds"]
+    serve, run = (" ".join(CliRunner().invoke(main, [command, "--help"],
+                                              terminal_width=200).output.split())
+                  for command in ("serve", "run"))
+    assert f"--bootstrap-windows INTEGER Without --model: {keys['min_windows'].doc}" in serve
+    assert f"--bootstrap-seconds FLOAT Without --model: {keys['max_seconds'].doc}" in serve
+    assert f"--bootstrap-seconds FLOAT With --bootstrap: {keys['max_seconds'].doc}" in run
+    rule = build_config(BootstrapRule, None, {"min_windows": 7, "max_seconds": None})
+    assert rule == BootstrapRule(min_windows=7) and rule.weak_windows == 2
+
+
+@given(st.floats(allow_nan=True, allow_infinity=True))
+def test_the_bootstrap_time_limit_is_taken_exactly_when_in_its_range(seconds: float) -> None:
+    low, high = MAX_SECONDS_RANGE
+    if low <= seconds <= high:
+        assert BootstrapRule(max_seconds=seconds).max_seconds == seconds
+    else:
+        with pytest.raises(GreenlocError) as info:
+            BootstrapRule(max_seconds=seconds)
+        assert str(info.value) == (f"the bootstrap's max_seconds must be in [{low:g}, "
+                                   f"{high:g}] seconds, got {seconds!r}")

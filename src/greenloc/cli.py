@@ -8,7 +8,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from greenloc.experiments.config import (
     build_config,
     read_section,
 )
+from greenloc.localiser.bootstrap import MAX_SECONDS, BootstrapRule
 from greenloc.settings import default_text, flat_keys, flat_values
 
 
@@ -177,28 +178,34 @@ def _help(doc: str, default: Any) -> str:
     return f"{doc[:1].upper()}{doc[1:]} (default {shown})."
 
 
-def _options_of(cls: type, names: Sequence[str]) -> Callable[[Any], Any]:
+def _options_of(cls: type, names: Sequence[str], *, options: Mapping[str, str] | None = None,
+                context: str = "") -> Callable[[Any], Any]:
     """The click options of the keys ``names`` of a settings model, made from their
     keys (type, doc) and defaults: ``--name`` for ``name`` (and ``--old`` for an old
     name of :data:`KEY_ALIASES`), a comma-separated list for a list, a flag for a
-    flag. Every option defaults to None (not given)."""
+    flag. ``options`` names a key's option otherwise (serve's ``bootstrap_windows`` is
+    the rule's ``min_windows``); ``context`` begins each help. Every option defaults to
+    None (not given)."""
     keys, defaults = flat_keys(cls), flat_values(cls())
     old = {new: name for name, new in KEY_ALIASES.items()}
 
     def add(fn: Any) -> Any:
         for name in reversed(names):
             key = keys[name]
-            flags = [f"--{n.replace('_', '-')}" for n in (name, old.get(name)) if n]
-            text = _help(key.doc, defaults[name])
+            param = (options or {}).get(name, name)
+            flags = [f"--{n.replace('_', '-')}" for n in (param, old.get(name)) if n]
+            text = _help(context + key.doc, defaults[name])
             if key.kind is bool:
-                fn = click.option(*flags, is_flag=True, default=None, help=text)(fn)
+                fn = click.option(*flags, param, is_flag=True, default=None, help=text)(fn)
             else:
                 kind = str if key.many else key.kind
-                fn = click.option(*flags, name, type=kind, default=None, help=text)(fn)
+                fn = click.option(*flags, param, type=kind, default=None, help=text)(fn)
         return fn
     return add
 
 
+_BOOTSTRAP_OPTIONS = {"min_windows": "bootstrap_windows", "max_seconds": "bootstrap_seconds"}
+"""The bootstrap rule's keys as options of serve and run (``--bootstrap-seconds``)."""
 _CONTROLLER_KEYS = ("policies", "seed", "agent", "alpha", "gamma", "epsilon", "tau",
                     "oracle_weight", "label_mode", "method")
 """The controller's options, shared by simulate and validate (ControllerConfig)."""
@@ -483,8 +490,8 @@ def _folder_of(deployment_file: Path) -> Path:
                    "on until every location they cover has N windows of evidence (or "
                    "--bootstrap-seconds), the first model fitted from them; the rest of the "
                    "stream is run.")
-@click.option("--bootstrap-seconds", type=float, default=None, metavar="S",
-              help="With --bootstrap: its time limit (default 21600, 6 h).")
+@_options_of(BootstrapRule, ("max_seconds",), options=_BOOTSTRAP_OPTIONS,
+             context="with --bootstrap: ")
 def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | None,
         stream_dirs: tuple[Path, ...], out: Path, policy: str | None, no_progress: bool,
         bootstrap_windows: int | None, bootstrap_seconds: float | None,
@@ -501,7 +508,6 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
     """
     from greenloc.home.deployment import read_deployment
     from greenloc.live.config import live_config
-    from greenloc.localiser.bootstrap import MAX_SECONDS, BootstrapRule
     from greenloc.offline.run import run_command
 
     rule = None if bootstrap_windows is None else BootstrapRule(
@@ -631,13 +637,8 @@ def _broker_options(fn: Any) -> Any:
 @click.option("--device", "devices", multiple=True, metavar="ID",
               help="Device id to localise (repeatable or comma-separated; fnmatch patterns, "
                    "'*' for any); default: the [live] table's devices.")
-@click.option("--bootstrap-windows", type=int, default=None, metavar="N",
-              help="Without --model: windows of oracle evidence every oracle-covered "
-                   "location needs before the first model is fitted (default 120; a location "
-                   "only weak sensors cover needs a quarter of it).")
-@click.option("--bootstrap-seconds", type=float, default=None, metavar="S",
-              help="Without --model: the bootstrap ends after this long whatever the "
-                   "evidence (default 21600, 6 h).")
+@_options_of(BootstrapRule, ("min_windows", "max_seconds"), options=_BOOTSTRAP_OPTIONS,
+             context="without --model: ")
 @click.option("--forget", "forget_devices", multiple=True, metavar="DEVICE|PATTERN",
               help="Instead of serving: remove the broker's retained topics (discovery, "
                    "location, play, stats, presence) of the devices matched (repeatable, "
@@ -663,7 +664,6 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     from greenloc.live import ServeOptions
     from greenloc.live import serve as run_service
     from greenloc.live.console import log_to_console
-    from greenloc.localiser.bootstrap import BootstrapRule
 
     # the start-up log says where the kernels are cached (the state folder at the latest)
     warnings.filterwarnings("ignore", category=KernelCacheWarning)
@@ -682,11 +682,9 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     if model_dir is not None and (bootstrap_windows, bootstrap_seconds) != (None, None):
         raise GreenlocError("--bootstrap-windows and --bootstrap-seconds are for a service "
                             "without --model (it bootstraps its model)")
-    default = BootstrapRule()
     try:
-        rule = BootstrapRule(
-            default.min_windows if bootstrap_windows is None else bootstrap_windows,
-            default.max_seconds if bootstrap_seconds is None else bootstrap_seconds)
+        rule = build_config(BootstrapRule, None, {"min_windows": bootstrap_windows,
+                                                  "max_seconds": bootstrap_seconds})
     except GreenlocError as exc:  # the option, not the rule's field, named
         option = "--bootstrap-windows" if "min_windows" in str(exc) else "--bootstrap-seconds"
         raise GreenlocError(f"{option}: {exc}") from None

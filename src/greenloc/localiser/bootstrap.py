@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Annotated, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from greenloc.errors import GreenlocError
 from greenloc.localiser.fitting import FitSettings, StartingModel, fit_starting_model
 from greenloc.observations import NO_LABEL
+from greenloc.settings import Key, Rule, settings
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -46,6 +48,40 @@ MAX_SECONDS_RANGE = (1.0, 90 * 86_400.0)
 
 
 @dataclass(frozen=True)
+class _Bound(Rule):
+    """A bound of the rule, ``low`` to ``high`` (``unit`` after it), refused in the
+    rule's words; ``whole``: an integer. The value is kept as given."""
+
+    low: float
+    high: float
+    whole: bool = False
+    unit: str = ""
+
+    def typed(self, name: str, value: Any) -> Any:
+        """The value, or a refusal naming the bootstrap's key and its range."""
+        kinds = int if self.whole else int | float
+        if isinstance(value, bool) or not isinstance(value, kinds) or \
+                not (math.isfinite(value) and self.low <= value <= self.high):
+            raise GreenlocError(f"the bootstrap's {name} must be {self.requirement(self.whole)}"
+                                f"{self.unit}, got {value!r}")
+        return value
+
+    def contains(self, value: Any) -> bool:
+        """Always (:meth:`typed` checks the range)."""
+        return True
+
+    def text(self, integer: bool) -> str:
+        """The range as the docs show it."""
+        return f"[{self.low:g}, {self.high:g}]" if not self.whole else \
+            f"[{int(self.low)}, {int(self.high)}]"
+
+    def requirement(self, integer: bool) -> str:
+        """What a value must be, for a message."""
+        return f"a whole number in {self.text(integer)}" if self.whole else \
+            f"in {self.text(integer)}"
+
+
+@settings
 class BootstrapRule:
     """When the bootstrap ends.
 
@@ -60,20 +96,13 @@ class BootstrapRule:
         the house-wide prior.
     """
 
-    min_windows: int = MIN_WINDOWS
-    max_seconds: float = MAX_SECONDS
-
-    def __post_init__(self) -> None:
-        lo, hi = MIN_WINDOWS_RANGE
-        if isinstance(self.min_windows, bool) or not isinstance(self.min_windows, int) \
-                or not lo <= self.min_windows <= hi:
-            raise GreenlocError(f"the bootstrap's min_windows must be a whole number in "
-                                f"[{lo}, {hi}], got {self.min_windows!r}")
-        lo_s, hi_s = MAX_SECONDS_RANGE
-        if isinstance(self.max_seconds, bool) or not isinstance(self.max_seconds, int | float) \
-                or not math.isfinite(self.max_seconds) or not lo_s <= self.max_seconds <= hi_s:
-            raise GreenlocError(f"the bootstrap's max_seconds must be in [{lo_s:g}, {hi_s:g}] "
-                                f"seconds, got {self.max_seconds!r}")
+    min_windows: Annotated[int, Key(int, _Bound(*MIN_WINDOWS_RANGE, whole=True), "windows of "
+                                    "oracle evidence every oracle-covered location needs "
+                                    "before the first model is fitted (a location only weak "
+                                    "sensors cover needs a quarter of it)")] = MIN_WINDOWS
+    max_seconds: Annotated[float, Key(float, _Bound(*MAX_SECONDS_RANGE, unit=" seconds"),
+                                      "the bootstrap ends after this long whatever the "
+                                      "evidence")] = MAX_SECONDS
 
     @property
     def weak_windows(self) -> int:
