@@ -121,6 +121,25 @@ def test_dead_worker_is_one_clear_error(tmp_path: Path) -> None:
         run_tasks([ExitTask(), ProbeTask(0)], store, shared=SHARED, workers=2, progress=False)
 
 
+def test_a_stopped_pool_leaves_no_executor_thread_running() -> None:
+    """Left running, the executor's thread can close its wake-up pipe while the
+    interpreter's exit writes to it (Python 3.11): an OSError traceback after the one
+    line of an interrupted study."""
+    from multiprocessing import get_context
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+    busy = pool.submit(time.sleep, 60)
+    deadline = time.monotonic() + 60
+    while not busy.running():
+        assert time.monotonic() < deadline, "the task did not start in 60 s"
+        time.sleep(0.01)
+    manager = pool._executor_manager_thread  # type: ignore[attr-defined]
+    processes = list(pool._processes.values())
+    runner._stop_pool(pool)
+    assert manager is not None and not manager.is_alive()
+    assert not [p for p in processes if p.is_alive()]
+
+
 def test_watchdog_ends_an_orphaned_worker() -> None:
     """The watchdog exits as soon as the parent is not the one it was started by."""
     code = ("import os; from greenloc.experiments.runner import _watch_parent; "
@@ -136,7 +155,7 @@ def test_watchdog_ends_an_orphaned_worker() -> None:
 def cluster() -> Iterator[Any]:
     import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as local:
+                                  dashboard_address=":0") as local:
         yield local
 
 
@@ -200,7 +219,7 @@ def test_lost_scheduler_is_one_error_with_the_resume_hint(tmp_path: Path) -> Non
     import distributed
     store = _store(tmp_path)
     local = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                     dashboard_address=None)
+                                     dashboard_address=":0")
 
     def close_after_first_part() -> None:
         deadline = time.monotonic() + 60
@@ -298,6 +317,33 @@ def _start_study(out: Path) -> tuple[subprocess.Popen[bytes], list[int]]:
     return proc, children
 
 
+def _threads(pid: int) -> list[str]:
+    """One line per thread of ``pid``: its name, state, kernel wait channel and blocked
+    signals (what a study that does not answer a signal was doing)."""
+    lines = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*")):
+        try:
+            status = dict(line.split(":\t", 1) for line in
+                          (task / "status").read_text().splitlines() if ":\t" in line)
+            wchan = (task / "wchan").read_text()
+        except OSError:
+            continue
+        lines.append(f"{pid}/{task.name} {status.get('Name', '?')} {status.get('State', '?')} "
+                     f"wchan={wchan} SigBlk={status.get('SigBlk', '?')}")
+    return lines
+
+
+def communicate(proc: subprocess.Popen[bytes], timeout_s: float) -> bytes:
+    """The study's standard error once it has ended; if it has not within ``timeout_s``,
+    fail with what each of its threads and its children's was doing."""
+    try:
+        return proc.communicate(timeout=timeout_s)[1]
+    except subprocess.TimeoutExpired:
+        report = [line for pid in [proc.pid, *_children(proc.pid)] for line in _threads(pid)]
+        pytest.fail(f"the study did not end within {timeout_s} s; its threads:\n"
+                    + "\n".join(report))
+
+
 def _assert_gone(pids: list[int], within_s: float = 5.0) -> None:
     deadline = time.monotonic() + within_s
     while any(_alive(p) for p in pids) and time.monotonic() < deadline:
@@ -333,7 +379,7 @@ def test_sigterm_shuts_down_cleanly_and_keeps_finished_parts(tmp_path: Path) -> 
     proc, children = _start_study(out)
     try:
         os.kill(proc.pid, signal.SIGTERM)
-        _, stderr = proc.communicate(timeout=10)
+        stderr = communicate(proc, 10)
         assert proc.returncode == 130, stderr
         assert b"finished tasks are saved" in stderr
         assert list((out / "parts").glob("*.parquet"))
@@ -351,7 +397,7 @@ def test_second_ctrl_c_exits_at_once(tmp_path: Path) -> None:
         time.sleep(0.2)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)
-        _, stderr = proc.communicate(timeout=10)
+        stderr = communicate(proc, 10)
         assert time.monotonic() - start < 10
         assert proc.returncode in (130, -signal.SIGINT), stderr
         assert b"finished tasks are saved" in stderr or proc.returncode == -signal.SIGINT
@@ -373,7 +419,7 @@ def test_ctrl_c_while_workers_start_prints_one_line(tmp_path: Path) -> None:
             children = _children(proc.pid)
             time.sleep(0.01)
         os.killpg(proc.pid, signal.SIGINT)
-        _, stderr = proc.communicate(timeout=10)
+        stderr = communicate(proc, 10)
         assert proc.returncode == 130, stderr
         assert stderr.decode().strip().splitlines() == [
             "greenloc: interrupted; finished tasks are saved, run the same command again to "

@@ -16,7 +16,14 @@ from pathlib import Path
 import pytest
 
 from greenloc.experiments.runner import RESUME_HINT
-from tests.experiments.test_runner import LONG, _alive, _assert_gone, _children, _cleanup
+from tests.experiments.test_runner import (
+    LONG,
+    _alive,
+    _assert_gone,
+    _children,
+    _cleanup,
+    communicate,
+)
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 
@@ -70,7 +77,7 @@ def test_ctrl_c_while_the_workers_compile_ends_at_once(tmp_path: Path, presses: 
         for _ in range(presses):
             os.killpg(proc.pid, signal.SIGINT)  # like a terminal: the whole process group
             time.sleep(0.05)
-        _, stderr = proc.communicate(timeout=30)
+        stderr = communicate(proc, 30)
         took = time.monotonic() - start
         assert took < WITHIN_S, (took, stderr)
         assert proc.returncode in (130, -signal.SIGINT), stderr
@@ -95,7 +102,7 @@ def test_ctrl_c_while_workers_start_from_a_cold_cache_prints_one_line(tmp_path: 
             time.sleep(0.01)
         start = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
-        _, stderr = proc.communicate(timeout=30)
+        stderr = communicate(proc, 30)
         assert time.monotonic() - start < WITHIN_S, stderr
         assert proc.returncode == 130, stderr
         assert stderr.decode().strip().splitlines() == [MESSAGE]

@@ -41,7 +41,7 @@ def test_same_records_with_one_two_workers_and_dask(tmp_path: Path) -> None:
     pd.testing.assert_frame_equal(one, two)
     import distributed
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         dask = run_simulation(SMALL, tmp_path / "dask", dask_scheduler=cluster.scheduler_address,
                               progress=False)
     pd.testing.assert_frame_equal(one, dask)

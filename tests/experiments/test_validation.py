@@ -188,7 +188,7 @@ def test_records_same_on_dask(data: ValidationData, tmp_path: Path) -> None:
     cfg = ValidationConfig(runs=2, policies=("epsilon-greedy",), seed=3)
     local = run_validation(cfg, data, tmp_path / "local", workers=1, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         dask = run_validation(cfg, data, tmp_path / "dask",
                               dask_scheduler=cluster.scheduler_address, progress=False)
     pd.testing.assert_frame_equal(local, dask)

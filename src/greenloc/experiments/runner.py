@@ -45,6 +45,10 @@ RESUME_HINT = "finished tasks are saved; run the same command again to resume"
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _WATCH_PARENT_S = 0.5
 _STOP_WORKER_S = 5.0
+_WAIT_S = 0.25
+"""Longest wait for a task without the main thread running Python: a Ctrl-C that the
+kernel hands to another of its threads (pyarrow's, say) is acted on at the main
+thread's next bytecode, not when a task next finishes."""
 _ADDRESS = re.compile(
     r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.\-_]*)"
     r":(?P<port>\d{1,5})/?$")
@@ -277,7 +281,7 @@ def _execute_pool(tasks: Sequence[Task], n: int,
                 task = queue.popleft()
                 with _sigint_blocked():  # a worker started here inherits the block
                     pending[pool.submit(_call, task)] = task.key
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            done, _ = wait(pending, timeout=_WAIT_S, return_when=FIRST_COMPLETED)
             for fut in done:
                 key = pending.pop(fut)
                 yield key, _pool_result(fut, key)
@@ -305,15 +309,22 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
     the kernels, starting up): their tasks in flight are lost either way, and a worker
     busy in compiled code would answer a gentler signal only when done. The executor
     then fails the pending tasks itself (cancelling them first would have its thread
-    fail on them, with a traceback, in Python 3.11)."""
-    # the executor has no public handle on its processes; without ending them,
-    # shutdown waits for the running tasks
+    fail on them, with a traceback, in Python 3.11).
+
+    The executor's thread is waited for too: left running, it could close its wake-up
+    pipe while the interpreter's exit writes to it (a race of Python 3.11's
+    ``concurrent.futures``), which prints an ``OSError`` traceback after the one line."""
+    # the executor has no public handle on its processes or its thread; without ending
+    # the processes, shutdown waits for the running tasks
     processes = list((pool._processes or {}).values())
+    manager: threading.Thread | None = getattr(pool, "_executor_manager_thread", None)
     for process in processes:
         process.kill()
     pool.shutdown(wait=False)
     for process in processes:
         process.join(_STOP_WORKER_S)
+    if manager is not None:
+        manager.join(_STOP_WORKER_S)
 
 
 # ----------------------------------------------------------------------------- Dask
