@@ -39,8 +39,10 @@ TWIN = "apple:1005:9-26"
 FAST = {"confirm_seconds": 0.3, "confirm_tries": 2, "stats_seconds": 0.5}
 """Switches given up quickly (a play lasts 0.3 s at speed 100), counters published often."""
 LATE_S = 3.0
-"""How late (payload seconds) a switch may be booked: the answer's round trip through
-the broker, 30 ms of wall time at speed 100 on a loaded machine."""
+"""How late (payload seconds) a switch may be booked at least: the answer's round trip
+through the broker, 30 ms of wall time at speed 100 (see :func:`_late_s`)."""
+SPEED = 100
+"""The replay's speed (payload seconds per wall second)."""
 
 
 @dataclass
@@ -88,7 +90,8 @@ def _run(home: dict[str, Path], broker: Broker, observer: Observer, tmp_path: Pa
     proc = start_serve(home, broker, state, tmp_path, observer, log, "--clock", "payload",
                        *serve)
     rlog = tmp_path / "replay.log"
-    rep = greenloc(*replay_args(home, broker, tmp_path, "--speed", "100", *replay), log=rlog)
+    rep = greenloc(*replay_args(home, broker, tmp_path, "--speed", str(SPEED), *replay),
+                   log=rlog)
     try:
         assert rep.wait(90) == 0, rlog.read_text()
         path = state / "devices" / safe_name(synth.DEVICE) / "plays.csv"
@@ -99,6 +102,18 @@ def _run(home: dict[str, Path], broker: Broker, observer: Observer, tmp_path: Pa
     assert code == 0, log.read_text()
     observer.wait_offline()
     return Run(pd.read_csv(path), observer, state, log.read_text())
+
+
+def _late_s(observer: Observer, switches: dict[str, str], unanswered_first: int = 0) -> float:
+    """How late (payload seconds) the service may book its switches: the slowest answer's
+    round trip the observer saw (from a command topic's message to its answer topic's,
+    ``switches``; the first ``unanswered_first`` commands have none), twice over and at
+    the replay's speed, and :data:`LATE_S` at least (a loaded machine's broker can take
+    100 ms, ten payload seconds)."""
+    trips = [answer - command for command_topic, answer_topic in switches.items()
+             for command, answer in zip(observer.arrived[command_topic][unanswered_first:],
+                                        observer.arrived[answer_topic], strict=False)]
+    return max([LATE_S, *(2 * SPEED * trip for trip in trips)])
 
 
 def _energy(dep_actuators: dict[str, Actuator] | None = None) -> Any:
@@ -149,7 +164,9 @@ def test_a_camera_that_answers_confirms_and_the_energy_is_booked(
     assert stats["switches"]["unconfirmed"] == 0
     energy = _energy()
     # booked from the camera's answer on: at most the answer's round trip late
-    late_j = LATE_S * (energy.oracle_active_w - energy.oracle_standby_w)
+    late_s = _late_s(run.observer, {f"frigate/{c}/detect/set": f"frigate/{c}/detect/state"
+                                    for c in cams})
+    late_j = late_s * (energy.oracle_active_w - energy.oracle_standby_w)
     np.testing.assert_allclose(run.plays["energy_j"], _switched(run.plays, energy), atol=late_j)
     s2 = run.plays["mode"] == "S2"
     assert s2.any() and (run.plays["energy_j"][s2] < run.plays["energy_always_on_j"][s2]).all()
@@ -197,8 +214,11 @@ def test_tasmota_and_zigbee2mqtt_plugs(batch: list[dict[str, Any]], make_broker:
     energy = _energy(plugs)
     kitchen = energy.oracles[0]
     assert (kitchen.standby_w, kitchen.switch_on_j) == pytest.approx((5.0125, 87.5))  # a plug
+    late_s = _late_s(observer, {"cmnd/plug_kitchen/POWER": "stat/plug_kitchen/POWER",
+                                "zigbee2mqtt/plug_living/set": "zigbee2mqtt/plug_living"},
+                     unanswered_first=1)
     np.testing.assert_allclose(run.plays["energy_j"], _switched(run.plays, energy),
-                               atol=LATE_S * (energy.oracle_active_w - energy.oracle_standby_w))
+                               atol=late_s * (energy.oracle_active_w - energy.oracle_standby_w))
 
 
 def test_a_camera_never_switched_and_two_devices_in_one_home(
