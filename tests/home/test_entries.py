@@ -3,6 +3,7 @@ from the file and checked on a deployment built in Python, in the format's words
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 
@@ -61,6 +62,19 @@ def test_the_entries_keys_are_the_formats_in_its_order() -> None:
     assert list(flat_keys(AccessPointEntry)) == ["name", "position"]
     assert list(flat_keys(OracleEntry)) == ["name", "kind", "sensor", "covers", "active_w",
                                              "standby_w", "switch_on_j", "actuator"]
+
+
+def test_the_oracle_is_declared_once_and_read_as_its_entry() -> None:
+    # The entry's keys are the Oracle's fields (its switch comes from the file's actuator).
+    assert [f.name for f in dataclasses.fields(Oracle)] == [*flat_keys(OracleEntry), "switch"]
+    switch = {"type": "tasmota", "device": "plug1"}
+    got = deployment_from_dict(_doc(actuator=switch, sensor="camera", active_w=2)).oracles[0]
+    assert type(got) is Oracle
+    assert got == Oracle("cam", "hard", ("kitchen",), 2.0, sensor="camera", actuator="switch",
+                         switch=switch)
+    assert got.switch == switch and got.switch is not switch
+    plain = deployment_from_dict(_doc(kind="weak")).oracles[0]
+    assert (plain.sensor, plain.actuator, plain.switch) == ("pir", "never", None)
 
 
 @pytest.mark.parametrize("kind", [[1], {}, ["hard"], {"type": "hard"}])

@@ -36,14 +36,17 @@ from greenloc.home.entries import (
     CsvName,
     Finite,
     LocationEntry,
+    Oracle,
     OracleEntry,
     checked,
     checked_by,
     read_entry,
 )
+from greenloc.home.entries import DEFAULT_SENSOR as DEFAULT_SENSOR  # the format's, re-exported
 from greenloc.home.entries import NAMED_ACTUATORS as NAMED_ACTUATORS  # the format's, re-exported
 from greenloc.home.entries import ORACLE_KINDS as ORACLE_KINDS  # the format's, re-exported
 from greenloc.home.entries import SENSOR_TYPES as SENSOR_TYPES  # the format's, re-exported
+from greenloc.home.entries import default_actuator as default_actuator  # re-exported
 from greenloc.home.recording import House
 from greenloc.settings import Interval, Key, flat_keys, settings
 
@@ -56,8 +59,6 @@ SUPPORTED_SCHEMA_VERSIONS = (1,)
 """The schema versions this greenloc reads."""
 DEPLOYMENT_FILE = "deployment.toml"
 """The file name of a deployment description inside a deployment folder."""
-DEFAULT_SENSOR = {"hard": "camera", "weak": "pir"}
-"""The sensor type of an oracle that gives none, by its kind."""
 
 _TOP_KEYS = ("schema_version", "name", "timing", "locations", "access_points", "oracles",
              "controller", "method", "live")
@@ -107,13 +108,6 @@ A switch of another name is refused when the file is read, by every command, so 
 no misspelt plug passes for one in ``run``'s energy."""
 
 
-def default_actuator(kind: str, sensor: str) -> str:
-    """The actuator of an oracle that names none: a hard camera's Frigate detection (what
-    the live service always switched), ``never`` for the others (a PIR or a door contact
-    the service cannot switch)."""
-    return "frigate_detect" if (kind, sensor) == ("hard", "camera") else "never"
-
-
 def check_actuator(actuator: str, switch: object, kind: str, sensor: str, where: str) -> None:
     """The format's rules of an oracle's actuator (``where`` names the entry and its key):
     its type, what it can switch, and a switch's description beside a ``switch`` only.
@@ -142,71 +136,6 @@ def check_actuator(actuator: str, switch: object, kind: str, sensor: str, where:
 
 
 # ----------------------------------------------------------------------------- parts
-
-
-@dataclass(frozen=True)
-class Oracle:
-    """An oracle sensor of the deployment.
-
-    Attributes
-    ----------
-    name : str
-        Sensor name, as in the ``sensor`` column of ``oracles.csv``.
-    kind : {"hard", "weak"}
-        ``"hard"``: a detection labels the window with its location.
-        ``"weak"``: evidence for re-estimation only, never for inference.
-    covers : tuple of str
-        The locations the sensor can report (one for a hard oracle).
-    active_w, standby_w : float or None
-        Power drawn when on and when off (standby), in watts; None if not given.
-    switch_on_j : float or None
-        Energy of one switch-on in joules; None if not given.
-    sensor : {"camera", "pir", "door"}
-        The physical sensor type (:data:`SENSOR_TYPES`), which brings the
-        default power figures; ``""`` (the default) stands for the type of its
-        kind (:data:`DEFAULT_SENSOR`: a camera for a hard oracle, a PIR for a
-        weak one) and is replaced by it.
-    actuator : {"frigate_detect", "frigate_camera", "switch", "never"}
-        What switches the sensor (``greenloc.energy.ACTUATOR_TYPES``), which chooses the
-        part of its power that switching it off cuts (``greenloc.energy``); ``""`` (the
-        default) stands for the default of its kind and type (:func:`default_actuator`)
-        and is replaced by it.
-    switch : str or dict or None
-        For a ``switch``: the switch as ``deployment.toml`` describes it, a table (its
-        topics and payloads, or a convention and its device) or a convention's name,
-        read and checked by the live service (``greenloc.live.switches``); None for
-        the other actuators.
-    """
-
-    name: str
-    kind: str
-    covers: tuple[str, ...]
-    active_w: float | None = None
-    standby_w: float | None = None
-    switch_on_j: float | None = None
-    sensor: str = ""
-    actuator: str = ""
-    switch: str | dict[str, Any] | None = field(default=None, hash=False)
-
-    def __post_init__(self) -> None:
-        if isinstance(self.covers, str):
-            raise GreenlocError(f"oracle {self.name!r}: covers must be a sequence of location "
-                                f"names, not the string {self.covers!r}")
-        object.__setattr__(self, "covers", tuple(self.covers))
-        if self.sensor == "" and isinstance(self.kind, str) and self.kind in DEFAULT_SENSOR:
-            object.__setattr__(self, "sensor", DEFAULT_SENSOR[self.kind])
-        if self.actuator == "":
-            object.__setattr__(self, "actuator", default_actuator(self.kind, self.sensor))
-
-    @property
-    def actuator_type(self) -> str:
-        """What switches the sensor (:attr:`actuator`), as ``greenloc.energy`` reads it."""
-        return self.actuator
-
-    @property
-    def is_hard(self) -> bool:
-        """Whether the sensor is a hard oracle."""
-        return self.kind == "hard"
 
 
 @settings
@@ -684,10 +613,8 @@ def deployment_from_dict(doc: Mapping[str, Any], source: str = "deployment",
 
     locations = _read_entries(doc, LocationEntry, "locations", where, required=True)
     aps = _read_entries(doc, AccessPointEntry, "access_points", where, required=True)
-    oracles = [Oracle(name=o.name, kind=o.kind, covers=o.covers, sensor=o.sensor,
-                      actuator=o.actuator[0], switch=o.actuator[1],
-                      **{k: getattr(o, k) for k in _POWER_KEYS if getattr(o, k) is not None})
-               for o in _read_entries(doc, OracleEntry, "oracles", where, required=False)]
+    oracles = [e.oracle() for e in _read_entries(doc, OracleEntry, "oracles", where,
+                                                 required=False)]
     controller = _table(doc, "controller", where(None))
     method = _table(doc, "method", where(None))
     live = _table(doc, "live", where(None))

@@ -262,13 +262,53 @@ class AccessPointEntry:
         "path-loss prior of the locations no oracle covers, section 9)", optional=True)] = None
 
 
-@settings
-class OracleEntry:
-    """An ``[[oracles]]`` entry: a sensor that can tell where the person is."""
+DEFAULT_SENSOR = {"hard": "camera", "weak": "pir"}
+"""The sensor type of an oracle that gives none, by its kind."""
 
-    needs: ClassVar[str] = " (an oracle needs name, kind and covers)"
 
-    _: dataclasses.KW_ONLY
+def default_actuator(kind: str, sensor: str) -> str:
+    """The actuator of an oracle that names none: a hard camera's Frigate detection (what
+    the live service always switched), ``never`` for the others (a PIR or a door contact
+    the service cannot switch)."""
+    return "frigate_detect" if (kind, sensor) == ("hard", "camera") else "never"
+
+
+@dataclasses.dataclass(frozen=True)
+class Oracle:
+    """An oracle sensor of the deployment, each field with the key of its ``[[oracles]]``
+    entry (:class:`OracleEntry` reads them from the file; a deployment built in Python
+    checks them with the same keys).
+
+    Attributes
+    ----------
+    name : str
+        Sensor name, as in the ``sensor`` column of ``oracles.csv``.
+    kind : {"hard", "weak"}
+        ``"hard"``: a detection labels the window with its location.
+        ``"weak"``: evidence for re-estimation only, never for inference.
+    sensor : {"camera", "pir", "door"}
+        The physical sensor type (:data:`SENSOR_TYPES`), which brings the
+        default power figures; ``""`` (the default) stands for the type of its
+        kind (:data:`DEFAULT_SENSOR`: a camera for a hard oracle, a PIR for a
+        weak one) and is replaced by it. Keyword only.
+    covers : tuple of str
+        The locations the sensor can report (one for a hard oracle).
+    active_w, standby_w : float or None
+        Power drawn when on and when off (standby), in watts; None if not given.
+    switch_on_j : float or None
+        Energy of one switch-on in joules; None if not given.
+    actuator : {"frigate_detect", "frigate_camera", "switch", "never"}
+        What switches the sensor (``greenloc.energy.ACTUATOR_TYPES``), which chooses the
+        part of its power that switching it off cuts (``greenloc.energy``); ``""`` (the
+        default) stands for the default of its kind and type (:func:`default_actuator`)
+        and is replaced by it.
+    switch : str or dict or None
+        For a ``switch``: the switch as ``deployment.toml`` describes it, a table (its
+        topics and payloads, or a convention and its device) or a convention's name,
+        read and checked by the live service (``greenloc.live.switches``); None for
+        the other actuators. Not a key of its own: the file's ``actuator`` gives it.
+    """
+
     name: Annotated[str, Key(str, CsvName("oracle name"), "unique sensor name, as in the "
                              "`sensor` column of `oracles.csv`")]
     kind: Annotated[str, Key(str, Choice(ORACLE_KINDS), "`hard`: a detection labels the "
@@ -276,7 +316,8 @@ class OracleEntry:
                              "only, never for inference")]
     sensor: Annotated[str, Key(str, Choice(SENSOR_TYPES, " (the physical sensor type)"),
                                "the physical sensor type (section 1.7); it chooses the "
-                               "default power figures, nothing else")] = ""
+                               "default power figures, nothing else")] = dataclasses.field(
+        default="", kw_only=True)
     covers: Annotated[tuple[str, ...], Key(str, LocationNames(), "the locations the sensor "
                                            "can report (section 1.3)")]
     active_w: Annotated[float | None, _power("active_w", "power drawn when the sensor is on, "
@@ -286,8 +327,49 @@ class OracleEntry:
         "`never` (always on)")] = None
     switch_on_j: Annotated[float | None, _power("switch_on_j", "energy of one switch-on, "
                                                 "in J")] = None
-    actuator: Annotated[tuple[str, Any], Key(str, Actuator(), "how the sensor is switched, and so "
-                                             "what switching it off cuts (below)")] = ("", None)
+    actuator: Annotated[str, Key(str, Actuator(), "how the sensor is switched, and so what "
+                                 "switching it off cuts (below)")] = ""
+    switch: str | dict[str, Any] | None = dataclasses.field(default=None, hash=False)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.covers, str):
+            raise GreenlocError(f"oracle {self.name!r}: covers must be a sequence of location "
+                                f"names, not the string {self.covers!r}")
+        object.__setattr__(self, "covers", tuple(self.covers))
+        if self.sensor == "" and isinstance(self.kind, str) and self.kind in DEFAULT_SENSOR:
+            object.__setattr__(self, "sensor", DEFAULT_SENSOR[self.kind])
+        if self.actuator == "":
+            object.__setattr__(self, "actuator", default_actuator(self.kind, self.sensor))
+
+    @property
+    def actuator_type(self) -> str:
+        """What switches the sensor (:attr:`actuator`), as ``greenloc.energy`` reads it."""
+        return self.actuator
+
+    @property
+    def is_hard(self) -> bool:
+        """Whether the sensor is a hard oracle."""
+        return self.kind == "hard"
+
+
+@settings
+class OracleEntry(Oracle):
+    """An ``[[oracles]]`` entry: the :class:`Oracle` as the file writes it, each key read
+    by its field's key; the file's ``actuator`` (a type name or a switch's table, the
+    :class:`Actuator` rule) gives both ``actuator`` and ``switch``."""
+
+    needs: ClassVar[str] = " (an oracle needs name, kind and covers)"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.actuator, tuple):  # the Actuator rule's (type, switch)
+            kind, switch = self.actuator
+            object.__setattr__(self, "actuator", kind)
+            object.__setattr__(self, "switch", switch)
+        super().__post_init__()
+
+    def oracle(self) -> Oracle:
+        """The deployment's :class:`Oracle` of the entry."""
+        return Oracle(**{f.name: getattr(self, f.name) for f in dataclasses.fields(Oracle)})
 
 
 ENTRY_DEFAULTS = {"floor": "none", "position": "none",
