@@ -15,7 +15,7 @@ from typing import Annotated, Any
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment
 from greenloc.live.switches import TOPIC_WILDCARDS
-from greenloc.settings import Flag, Key, Rule, flat_keys, read, settings
+from greenloc.settings import Composed, Flag, Key, Rule, flat_keys, read, settings
 
 SAFE_STATES = ("on", "off", "leave")
 """A switch's state on stop (``[live] safe_state``), in order of precedence."""
@@ -224,8 +224,8 @@ _DAY_S = 86_400.0
 
 
 @settings
-class LiveConfig:
-    """How the service meets the broker: what it reads, what it writes, and its limits.
+class LiveTopics:
+    """The MQTT topics the service reads and writes, and the Frigate label of the person.
 
     Attributes
     ----------
@@ -254,12 +254,6 @@ class LiveConfig:
     enabled_topic, enabled_state_topic : str
         Likewise for a whole Frigate camera (actuator ``frigate_camera``):
         ``frigate/{camera}/enabled/set`` and ``frigate/{camera}/enabled/state``.
-    confirm_seconds : float
-        How long a switch has to confirm a command on its state topic before the command
-        is sent again.
-    confirm_tries : int
-        How many times a command is sent before the switch is counted unconfirmed (and
-        its energy booked from the last state it confirmed).
     base_topic : str
         Prefix of everything the service publishes (``<base>/<device>/location``,
         ``<base>/status``, ...).
@@ -267,84 +261,6 @@ class LiveConfig:
         Home Assistant's MQTT discovery prefix.
     camera_label : str
         The Frigate label that counts as a detection of the person.
-    node_ap : dict of str to str
-        Node name (in the RSS topic) -> access point of the deployment; every
-        access point not named here is its own node name.
-    camera_sensor : dict of str to str
-        Frigate camera name -> hard oracle of the deployment; every hard oracle
-        not named here is its own camera name.
-    pir_sensor : dict of str to str
-        PIR name (in the PIR topic) -> weak oracle of the deployment with sensor
-        ``pir``; likewise.
-    door_sensor : dict of str to str
-        Door contact name (in the door topic) -> weak oracle with sensor
-        ``door``; likewise.
-    occupancy_sensor : dict of str to str
-        Zigbee2MQTT motion sensor name (in the occupancy topic) -> weak oracle with
-        sensor ``pir``; only those listed are read there (no identity default).
-    camera_zones : dict of str to dict of str to str
-        Frigate camera -> {zone -> hard oracle}: an event of that camera in a listed
-        zone (``current_zones``) is a detection of the zone's oracle (covering the
-        zone's location) instead of the camera's own.
-    devices : tuple of str
-        Device ids (or ``fnmatch`` patterns, ``*`` for any) to localise when the
-        command line names none.
-    max_devices : int
-        Most devices the service tracks at once (a wildcard cannot make it grow
-        without bound).
-    pir_hit_prob : float or None
-        An explicit override of the weak sensors' evidence model: the hit
-        probability of a symmetric table; None: the model folder's fitted table
-        (``weak_table.npy``), and no weak evidence when it has none.
-    door_hold_seconds : float
-        How long an opening or closing of a door contact marks the person at the
-        door's location.
-    max_clock_jump_seconds : float
-        With the payload clock, a timestamp further than this ahead of the
-        service's clock is refused (a bad clock would otherwise close every play
-        up to it).
-    stats_seconds : float
-        How often the counters are published and logged.
-    silence_warning_seconds : float
-        A warning when a subscribed topic brings no message for this long (once per
-        silence).
-    exclude : tuple of str
-        Hard oracles (cameras) never switched: their camera stays as it is (on), its
-        energy is booked always on.
-    safe_state : dict of str to str
-        Hard oracle -> ``"on"`` (the default), ``"off"`` or ``"leave"``: what its
-        camera's detector is set to when the service stops (a camera with several
-        oracles takes ``on`` if any says so).
-    lag_windows : int
-        The location published for each window is its fixed-lag smoothed estimate,
-        this many windows late (0: the filtered estimate, at once). The default 5 (5 s
-        late with 1 s windows) took SPHERE's live room accuracy from 87.9 % to 90.7 % and
-        its room changes per hour from 143 to 94 (docs/live.md, "Fixed lag").
-    safe_when_away : bool
-        While no device is present (every one away, or none seen yet) the switches
-        take their ``safe_state`` (on by default: a security camera watches the empty
-        home); false: they follow the devices' controllers whatever their presence.
-    away_seconds : float
-        A device not heard for this long is away: its estimates stop, Home Assistant's
-        sensor expires and its tracker says ``not_home``.
-    forget_seconds : float
-        A device not heard for this long is removed from Home Assistant (empty retained
-        discovery configs) until it is heard again.
-    announce_nodes : int
-        A device is announced to Home Assistant (discovery, presence) once readings of it
-        came from this many access points (at most the deployment's) within
-        ``announce_seconds``, or ``announce_readings`` readings in all: one stray
-        reading creates no entity.
-    announce_readings : int
-        See ``announce_nodes``.
-    announce_seconds : float
-        See ``announce_nodes``.
-    teach_seconds : float
-        The span of a correction that gives none (``<base>/<device>/teach``, a location
-        name alone): the last this many seconds up to its time.
-    teach_per_minute : int
-        Most corrections taken per device in any 60 s of the messages' clock; more are
-        refused (``teach_flood``).
     """
 
     rss_topic: Annotated[str, Key(
@@ -388,6 +304,42 @@ class LiveConfig:
     camera_label: Annotated[str, Key(
         str, Label(),
         "the Frigate label of the person")] = "person"
+
+
+@settings
+class LiveNames:
+    """The home's names on the broker (nodes, cameras, sensors, zones) and the devices it
+    tracks.
+
+    Attributes
+    ----------
+    node_ap : dict of str to str
+        Node name (in the RSS topic) -> access point of the deployment; every
+        access point not named here is its own node name.
+    camera_sensor : dict of str to str
+        Frigate camera name -> hard oracle of the deployment; every hard oracle
+        not named here is its own camera name.
+    pir_sensor : dict of str to str
+        PIR name (in the PIR topic) -> weak oracle of the deployment with sensor
+        ``pir``; likewise.
+    door_sensor : dict of str to str
+        Door contact name (in the door topic) -> weak oracle with sensor
+        ``door``; likewise.
+    occupancy_sensor : dict of str to str
+        Zigbee2MQTT motion sensor name (in the occupancy topic) -> weak oracle with
+        sensor ``pir``; only those listed are read there (no identity default).
+    camera_zones : dict of str to dict of str to str
+        Frigate camera -> {zone -> hard oracle}: an event of that camera in a listed
+        zone (``current_zones``) is a detection of the zone's oracle (covering the
+        zone's location) instead of the camera's own.
+    devices : tuple of str
+        Device ids (or ``fnmatch`` patterns, ``*`` for any) to localise when the
+        command line names none.
+    max_devices : int
+        Most devices the service tracks at once (a wildcard cannot make it grow
+        without bound).
+    """
+
     node_ap: Annotated[dict[str, str], Key(
         dict, NameMap(),
         "node name -> access point (identity for the others)")] = field(default_factory=dict)
@@ -416,6 +368,33 @@ class LiveConfig:
     max_devices: Annotated[int, Key(
         int, Within(1, 10_000, whole=True),
         "most devices tracked")] = 256
+
+
+@settings
+class LiveReadings:
+    """How the readings are weighed and watched: the weak sensors' evidence, a door's
+    hold, the payload clock's jump, the counters and the silence warnings.
+
+    Attributes
+    ----------
+    pir_hit_prob : float or None
+        An explicit override of the weak sensors' evidence model: the hit
+        probability of a symmetric table; None: the model folder's fitted table
+        (``weak_table.npy``), and no weak evidence when it has none.
+    door_hold_seconds : float
+        How long an opening or closing of a door contact marks the person at the
+        door's location.
+    max_clock_jump_seconds : float
+        With the payload clock, a timestamp further than this ahead of the
+        service's clock is refused (a bad clock would otherwise close every play
+        up to it).
+    stats_seconds : float
+        How often the counters are published and logged.
+    silence_warning_seconds : float
+        A warning when a subscribed topic brings no message for this long (once per
+        silence).
+    """
+
     pir_hit_prob: Annotated[float | None, Key(
         float, OpenUnit(),
         "an explicit override of the model folder's weak sensors' table: a symmetric table with "
@@ -433,6 +412,27 @@ class LiveConfig:
     silence_warning_seconds: Annotated[float, Key(
         float, Within(0.001, 30 * _DAY_S),
         "a warning when a subscribed topic brings no message for this long")] = 900.0
+
+
+@settings
+class LiveSafety:
+    """The switches at rest: the cameras never switched and each one's safe state.
+
+    Attributes
+    ----------
+    exclude : tuple of str
+        Hard oracles (cameras) never switched: their camera stays as it is (on), its
+        energy is booked always on.
+    safe_state : dict of str to str
+        Hard oracle -> ``"on"`` (the default), ``"off"`` or ``"leave"``: what its
+        camera's detector is set to when the service stops (a camera with several
+        oracles takes ``on`` if any says so).
+    safe_when_away : bool
+        While no device is present (every one away, or none seen yet) the switches
+        take their ``safe_state`` (on by default: a security camera watches the empty
+        home); false: they follow the devices' controllers whatever their presence.
+    """
+
     exclude: Annotated[tuple[str, ...], Key(
         str, OracleNames(),
         "hard oracles whose camera is never switched (booked always on)")] = ()
@@ -445,6 +445,43 @@ class LiveConfig:
         bool, Flag(),
         "the switches take their `safe_state` while no device is present (\"Nobody home, and "
         "downtime\"); false: they follow the devices' modes")] = True
+
+
+@settings
+class LivePresence:
+    """What is published of each device and when: the lag of its estimate, when it is away,
+    forgotten and announced, and its corrections.
+
+    Attributes
+    ----------
+    lag_windows : int
+        The location published for each window is its fixed-lag smoothed estimate,
+        this many windows late (0: the filtered estimate, at once). The default 5 (5 s
+        late with 1 s windows) took SPHERE's live room accuracy from 87.9 % to 90.7 % and
+        its room changes per hour from 143 to 94 (docs/live.md, "Fixed lag").
+    away_seconds : float
+        A device not heard for this long is away: its estimates stop, Home Assistant's
+        sensor expires and its tracker says ``not_home``.
+    forget_seconds : float
+        A device not heard for this long is removed from Home Assistant (empty retained
+        discovery configs) until it is heard again.
+    announce_nodes : int
+        A device is announced to Home Assistant (discovery, presence) once readings of it
+        came from this many access points (at most the deployment's) within
+        ``announce_seconds``, or ``announce_readings`` readings in all: one stray
+        reading creates no entity.
+    announce_readings : int
+        See ``announce_nodes``.
+    announce_seconds : float
+        See ``announce_nodes``.
+    teach_seconds : float
+        The span of a correction that gives none (``<base>/<device>/teach``, a location
+        name alone): the last this many seconds up to its time.
+    teach_per_minute : int
+        Most corrections taken per device in any 60 s of the messages' clock; more are
+        refused (``teach_flood``).
+    """
+
     lag_windows: Annotated[int, Key(
         int, Within(0, 600, whole=True),
         "the published estimate is each window's, smoothed on this many windows after it, "
@@ -474,6 +511,22 @@ class LiveConfig:
     teach_per_minute: Annotated[int, Key(
         int, Within(1, 600, whole=True),
         "most corrections taken per device in any 60 s; more are refused (`teach_flood`)")] = 6
+
+
+@settings
+class LiveCommands:
+    """How a switch's command is confirmed on its state topic.
+
+    Attributes
+    ----------
+    confirm_seconds : float
+        How long a switch has to confirm a command on its state topic before the command
+        is sent again.
+    confirm_tries : int
+        How many times a command is sent before the switch is counted unconfirmed (and
+        its energy booked from the last state it confirmed).
+    """
+
     confirm_seconds: Annotated[float, Key(
         float, Within(0.1, 3_600.0),
         "how long a switch has to confirm a command before it is sent again")] = 5.0
@@ -481,9 +534,41 @@ class LiveConfig:
         int, Within(1, 100, whole=True),
         "sends of a command before the switch is counted unconfirmed")] = 3
 
+
+@settings
+class LiveConfig:
+    """How the service meets the broker: what it reads, what it writes, and its limits.
+
+    Its keys, one flat ``[live]`` table, are those of its parts by concern
+    (:class:`LiveTopics`, :class:`LiveNames`, :class:`LiveReadings`, :class:`LiveSafety`,
+    :class:`LivePresence`, :class:`LiveCommands`), each read as an attribute of the
+    config too (``config.rss_topic`` is ``config.topics.rss_topic``); built in Python
+    from the same flat keys (``LiveConfig(lag_windows=0)``).
+    """
+
+    topics: Annotated[LiveTopics, Composed()] = LiveTopics()
+    names: Annotated[LiveNames, Composed()] = LiveNames()
+    readings: Annotated[LiveReadings, Composed()] = LiveReadings()
+    safety: Annotated[LiveSafety, Composed()] = LiveSafety()
+    presence: Annotated[LivePresence, Composed()] = LivePresence()
+    commands: Annotated[LiveCommands, Composed()] = LiveCommands()
+
+    def __getattr__(self, name: str) -> Any:
+        """A key of one of the parts, by its name."""
+        part = _PART_OF.get(name)
+        if part is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(getattr(self, part), name)
+
     def topic(self, *parts: str) -> str:
         """``<base_topic>/<part>/...``."""
-        return "/".join((self.base_topic, *parts))
+        return "/".join((self.topics.base_topic, *parts))
+
+
+_PART_OF: dict[str, str] = {
+    key: name for name, info in LiveConfig.__pydantic_fields__.items()  # type: ignore[attr-defined]
+    for key in flat_keys(info.annotation)}
+"""The part of :class:`LiveConfig` that holds each key."""
 
 
 NUMBER_RANGES: dict[str, tuple[float, float]] = {
@@ -514,7 +599,9 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
             raise GreenlocError(f"{where}: safe_state must be a table of hard oracle = "
                                 f"{' | '.join(repr(v) for v in SAFE_STATES)}, got {states!r}")
     config, _ = read(LiveConfig, [(table, where)], parse=False)
-    config = replace(config, devices=tuple(check_device_pattern(d) for d in config.devices))
+    names = config.names
+    config = replace(config, names=replace(
+        names, devices=tuple(check_device_pattern(d) for d in names.devices)))
     _check_maps(config, deployment, where)
     if config.forget_seconds < config.away_seconds:
         raise GreenlocError(f"{where}: forget_seconds ({config.forget_seconds:g}) must be at "
