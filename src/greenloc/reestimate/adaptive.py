@@ -76,7 +76,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
@@ -94,13 +93,13 @@ from greenloc.reestimate.evidence import PlayEvidence
 FloatArray = NDArray[np.float64]
 
 
-@dataclass
 class AdaptiveUpdate(AdaptiveSettings):
     """MAP adaptation of the reference model from the oracle evidence of every S1 play.
 
-    Its settings and their defaults are :class:`AdaptiveSettings`'; the statistics it
-    accumulates and its state are :mod:`~greenloc.reestimate.adaptive_state`'s, the EM
-    of a play :mod:`~greenloc.reestimate.adaptive_em`'s, the guard and the gate
+    Its settings, their defaults and their ranges are :class:`AdaptiveSettings`' (frozen:
+    a built update keeps them); the statistics it accumulates and its state are
+    :mod:`~greenloc.reestimate.adaptive_state`'s, the EM of a play
+    :mod:`~greenloc.reestimate.adaptive_em`'s, the guard and the gate
     :mod:`~greenloc.reestimate.adaptive_guard`'s.
 
     Parameters
@@ -119,15 +118,22 @@ class AdaptiveUpdate(AdaptiveSettings):
     :meth:`set_state` restores them exactly.
     """
 
-    reference: GaussianHMM | None = None
     name: ClassVar[str] = "adaptive"
-    _stats: dict[str, FloatArray] = field(default_factory=dict, init=False, repr=False)
-    _gate_score: float = field(default=0.0, init=False, repr=False)
+    reference: GaussianHMM | None
+    _stats: dict[str, FloatArray]
+    _gate_score: float
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.reference is not None:
-            self.reference = self.reference.copy()
+    def __init__(self, *args: Any, reference: GaussianHMM | None = None,
+                 **settings: Any) -> None:
+        known = {f.name for f in dataclasses.fields(AdaptiveSettings)}
+        unknown = [k for k in settings if k not in known]
+        if unknown:  # the words of a dataclass's own __init__
+            raise TypeError(f"{type(self).__qualname__}.__init__() got an unexpected "
+                            f"keyword argument {unknown[0]!r}")
+        super().__init__(*args, **settings)
+        self.reference = None if reference is None else reference.copy()
+        self._stats = {}
+        self._gate_score = 0.0
 
     # ------------------------------------------------------------- interface
     def update(self, model: GaussianHMM, evidence: PlayEvidence) -> GaussianHMM:
@@ -187,8 +193,7 @@ class AdaptiveUpdate(AdaptiveSettings):
 
     def options(self) -> dict[str, Any]:
         """The constructor options but the reference (which travels in the state)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if f.init and f.name != "reference"}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(AdaptiveSettings)}
 
     def get_state(self) -> dict[str, NDArray[Any]]:
         """The reference and the accumulated statistics (empty before the first update)."""

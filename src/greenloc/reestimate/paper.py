@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from numpy.typing import NDArray
 
@@ -20,34 +19,33 @@ from greenloc.hmm import GaussianHMM
 from greenloc.hmm.em import e_step
 from greenloc.observations import hard_evidence
 from greenloc.reestimate.evidence import PlayEvidence
+from greenloc.reestimate.rules import Choice
 from greenloc.reestimate.update import ReestimationConfig, weighted_update
+from greenloc.settings import Composed, Key, flat_keys, settings
 
 LabelMode = Literal["hard", "soft"]
 LABEL_MODES: tuple[LabelMode, ...] = ("hard", "soft")
 
 
-@dataclass
+@settings
 class PaperUpdate:
     """The paper's weighted single EM step, from hard labels or soft responsibilities.
 
-    Parameters
-    ----------
-    config : ReestimationConfig
-        Oracle weight, variance floor, pseudo-counts.
-    label_mode : {"hard", "soft"}
-        "hard": the hard oracle labels only (a play without one changes nothing);
-        "soft": the responsibilities of the oracle-fused posterior of the whole
-        play, the weak sensors' evidence included (transitions from the hard labels).
+    Its options are the fields' (each field's :class:`~greenloc.settings.Key` gives its
+    range and what it is): ``config``, the :class:`ReestimationConfig` (oracle weight,
+    variance floor, pseudo-counts), whose keys a ``[method]`` table gives beside
+    ``label_mode``. "hard" learns from the hard oracle labels only (a play without one
+    changes nothing); "soft" from the responsibilities of the oracle-fused posterior
+    of the whole play, the weak sensors' evidence included (transitions from the hard
+    labels). Stateless, so frozen.
     """
 
-    config: ReestimationConfig = field(default_factory=ReestimationConfig)
-    label_mode: LabelMode = "hard"
+    config: Annotated[ReestimationConfig, Composed()] = ReestimationConfig()
+    label_mode: Annotated[LabelMode, Key(str, Choice(LABEL_MODES, "'hard' or 'soft'"),
+                                         "what the update learns from: hard, the hard "
+                                         "oracles' labels; soft, the fused posterior with "
+                                         "the weak sensors")] = "hard"
     name: ClassVar[str] = "paper"
-
-    def __post_init__(self) -> None:
-        if self.label_mode not in LABEL_MODES:
-            raise GreenlocError(
-                f"label_mode must be 'hard' or 'soft', got {self.label_mode!r}")
 
     def update(self, model: GaussianHMM, evidence: PlayEvidence) -> GaussianHMM:
         """One weighted update of ``model`` from the play's evidence."""
@@ -66,10 +64,12 @@ class PaperUpdate:
     @classmethod
     def from_options(cls, label_mode: LabelMode = "hard", **config: Any) -> PaperUpdate:
         """Build from flat options: ``label_mode`` and the fields of ReestimationConfig."""
-        try:
-            return cls(ReestimationConfig(**config), label_mode)
-        except TypeError as exc:
-            raise GreenlocError(f"paper update: {exc}") from None
+        known = flat_keys(ReestimationConfig)
+        unknown = [k for k in config if k not in known]
+        if unknown:  # the words of a dataclass's own __init__
+            raise GreenlocError(f"paper update: ReestimationConfig.__init__() got an "
+                                f"unexpected keyword argument {unknown[0]!r}")
+        return cls(ReestimationConfig(**config), label_mode)
 
     def options(self) -> dict[str, Any]:
         """``label_mode`` and the fields of the ReestimationConfig, flat."""

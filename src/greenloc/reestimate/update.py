@@ -33,7 +33,7 @@ without samples.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,8 @@ from greenloc.hmm.stats import (
     transition_counts,
 )
 from greenloc.observations import NO_LABEL
+from greenloc.reestimate.rules import Bounded
+from greenloc.settings import Flag, Key, settings
 
 FloatArray = NDArray[np.float64]
 
@@ -58,68 +60,49 @@ HEAR_PSEUDOCOUNTS = math.inf
 ``docs/adaptation.md`` section 11)."""
 
 
-@dataclass(frozen=True)
-class ReestimationConfig:
-    """Parameters of the weighted update.
+_POSITIVE = Bounded(0.0, math.inf, low_open=True, words="positive")
+_NON_NEGATIVE = Bounded(0.0, math.inf, words=">= 0")
 
-    Parameters
-    ----------
-    weight : float, default 0.7
-        Oracle weight ``w`` in [0, 1]: how much of the new samples' Gaussian enters
-        the model (the paper's value).
-    var_floor_db2 : float, default 1.0
-        Floor on the updated emission variances (dB^2).
-    min_mass : float, default 1.0
-        A (state, AP) pair is updated only when its samples carry at least this much
-        responsibility (1.0 = one hard-labelled reading).
-    update_transitions : bool, default True
-        Blend transition rows with the pseudo-counts of labelled consecutive steps.
-    keep_zero_transitions : bool, default True
-        Never give probability to a move the model holds impossible (a zero of
-        ``transmat_`` stays zero; a count there, from a faulty label, is dropped).
-    transition_pseudocounts : float, default 10.0
-        ``kappa``: how many observed moves the old transition row is worth. A row
-        with ``n`` labelled moves in the play is blended with weight
-        ``weight * n / (n + kappa)``; 0 blends every row with ``weight``.
-    emission_pseudocounts : float, default 0.0
-        The same for the emissions: how many readings the old Gaussian of a (state,
-        AP) pair is worth. A pair whose samples carry responsibility ``n`` is
-        blended with weight ``weight * n / (n + kappa_e)``; 0 (the default) blends
-        every updated pair with ``weight``, as the paper's update does.
-    hear_pseudocounts : float, default inf
-        The same for the hearing probabilities (a model with ``missing="hear"``):
-        the windows the old probability of a (state, AP) pair is worth against the
-        play's hearing rate; a pair is blended when its listened windows carry at
-        least ``min_mass``. ``math.inf`` keeps the hearing probabilities; 0 blends
-        with ``weight``.
+
+@settings
+class ReestimationConfig:
+    """Parameters of the weighted update: each field's :class:`~greenloc.settings.Key`
+    gives its range and what it is (the paper's options' table of
+    ``docs/reestimation.md`` is made from them), checked when one is built.
+
+    ``weight`` is the paper's oracle weight ``w``. The pseudo-counts weigh the old
+    model against the play's evidence: a transition row with ``n`` labelled moves in
+    the play is blended with weight ``weight * n / (n + kappa)``, a (state, AP) pair
+    whose samples carry responsibility ``n`` with ``weight * n / (n + kappa_e)`` (0, the
+    default, blends every updated pair with ``weight``, as the paper's update does), and
+    a pair's hearing probability likewise against the play's hearing rate once its
+    listened windows carry at least ``min_mass`` (``math.inf``: hearing kept; 0 blends
+    with ``weight``). With ``keep_zero_transitions`` a zero of ``transmat_`` stays zero
+    (a count there, from a faulty label, is dropped).
     """
 
-    weight: float = 0.7
-    var_floor_db2: float = 1.0
-    min_mass: float = 1.0
-    update_transitions: bool = True
-    keep_zero_transitions: bool = True
-    transition_pseudocounts: float = 10.0
-    emission_pseudocounts: float = 0.0
-    hear_pseudocounts: float = HEAR_PSEUDOCOUNTS
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.weight <= 1.0:
-            raise GreenlocError(f"oracle weight must be in [0, 1], got {self.weight!r}")
-        if not self.var_floor_db2 > 0.0:
-            raise GreenlocError(f"var_floor_db2 must be positive, got {self.var_floor_db2!r}")
-        if not self.min_mass > 0.0:
-            raise GreenlocError(f"min_mass must be positive, got {self.min_mass!r}")
-        if not self.transition_pseudocounts >= 0.0:
-            raise GreenlocError(
-                f"transition_pseudocounts must be >= 0, got {self.transition_pseudocounts!r}")
-        if not self.emission_pseudocounts >= 0.0:
-            raise GreenlocError(
-                f"emission_pseudocounts must be >= 0, got {self.emission_pseudocounts!r}")
-        if not self.hear_pseudocounts >= 0.0:
-            raise GreenlocError(
-                f"hear_pseudocounts must be >= 0 (inf: hearing kept), got "
-                f"{self.hear_pseudocounts!r}")
+    weight: Annotated[float, Key(float, Bounded(0.0, 1.0, label="oracle weight"), "oracle "
+                                 "weight w: how much of the new samples' Gaussian enters "
+                                 "the model (the paper's value)")] = 0.7
+    var_floor_db2: Annotated[float, Key(float, _POSITIVE, "floor on the updated emission "
+                                        "variances (dB^2)")] = 1.0
+    min_mass: Annotated[float, Key(float, _POSITIVE, "responsibility a (state, AP) pair's "
+                                   "samples need to be updated (1: one hard-labelled "
+                                   "reading)")] = 1.0
+    update_transitions: Annotated[bool, Key(bool, Flag(), "blend transition rows with the "
+                                            "labelled consecutive steps")] = True
+    keep_zero_transitions: Annotated[bool, Key(bool, Flag(), "never give probability to a "
+                                               "move the model holds impossible")] = True
+    transition_pseudocounts: Annotated[float, Key(float, _NON_NEGATIVE, "kappa: moves the "
+                                                  "old transition row is worth (0: every "
+                                                  "row blended with weight)")] = 10.0
+    emission_pseudocounts: Annotated[float, Key(float, _NON_NEGATIVE, "kappa_e: readings "
+                                                "the old Gaussian of a (state, AP) pair is "
+                                                "worth (0: blended with weight)")] = 0.0
+    hear_pseudocounts: Annotated[float, Key(float, Bounded(
+        0.0, math.inf, words=">= 0 (inf: hearing kept)"), "windows the old hearing "
+        "probability of a (state, AP) pair is worth (missing = \"hear\"; inf: hearing "
+        "kept)")] = HEAR_PSEUDOCOUNTS
 
 
 def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
