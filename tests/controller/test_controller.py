@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -16,6 +18,7 @@ from greenloc.controller import (
     S2,
     Controller,
     ControllerSettings,
+    check_method,
     read_settings,
     sensing_step,
 )
@@ -266,6 +269,65 @@ def test_method_options_of_the_wrong_type_are_one_line(method: dict[str, object]
     with pytest.raises(GreenlocError) as info:
         read_settings({}, method, "d.toml: [controller]")
     assert str(info.value) == words
+
+
+_ADAPTIVE_OPTIONS = ("em_iterations, forget, forget_every, gate, gate_forget, guard, "
+                     "guard_tolerance, hear_room_prior, new_ap_prior, new_ap_readings, "
+                     "new_ap_rooms, offset_min_dbm, offset_prior, play_mass_cap, room_prior, "
+                     "transition_prior, weak_weight")
+
+
+@pytest.mark.parametrize(("table", "method", "words"), [
+    ({}, {"colour": 1, "reference": 2},
+     "d.toml: [method]: unknown option(s) colour, reference of the 'adaptive' update "
+     f"method; valid options: {_ADAPTIVE_OPTIONS}"),
+    ({"method": "paper"}, {"room_prior": 1.0},
+     "d.toml: [method]: unknown option(s) room_prior of the 'paper' update method; valid "
+     "options: emission_pseudocounts, hear_pseudocounts, keep_zero_transitions, "
+     "label_mode, min_mass, transition_pseudocounts, update_transitions, var_floor_db2, "
+     "weight"),
+    ({}, {"room_prior": 0}, "d.toml: [method]: room_prior must be positive and finite, "
+     "got 0"),
+    ({}, {"play_mass_cap": -math.inf},
+     "d.toml: [method]: play_mass_cap must be positive (or inf), got -inf"),
+    ({}, {"new_ap_rooms": 2.5}, "d.toml: [method]: new_ap_rooms must be an integer >= 1, "
+     "got 2.5"),
+    ({}, {"forget_every": 3}, "d.toml: [method]: forget_every must be a str, got 3"),
+    ({}, {"gate_forget": 2}, "d.toml: [method]: gate_forget must be in [0, 1], got 2"),
+    ({"method": "paper"}, {"weight": 1.5},
+     "d.toml: [method]: oracle weight must be in [0, 1], got 1.5"),
+    ({"method": "paper"}, {"label_mode": "fuzzy"},
+     "d.toml: [method]: label_mode must be 'hard' or 'soft', got 'fuzzy'"),
+    ({"method": "paper"}, {"keep_zero_transitions": "no"},
+     "d.toml: [method]: keep_zero_transitions must be true or false, got 'no'"),
+    ({"method": "paper"}, {"hear_pseudocounts": -1.0},
+     "d.toml: [method]: hear_pseudocounts must be >= 0 (inf: hearing kept), got -1.0"),
+])
+def test_the_method_table_is_read_by_the_settings_layer(
+        table: dict[str, object], method: dict[str, object], words: str) -> None:
+    with pytest.raises(GreenlocError) as info:
+        read_settings(table, method, "d.toml: [controller]")
+    assert str(info.value) == words
+
+
+def test_the_method_table_keeps_its_values_as_written_and_builds_typed_options() -> None:
+    settings = read_settings({}, {"room_prior": 10, "play_mass_cap": math.inf, "forget": 1})
+    assert settings.method.options == {"room_prior": 10, "play_mass_cap": math.inf,
+                                       "forget": 1}  # what config.toml records
+    method = settings.method.build()
+    assert isinstance(method, AdaptiveUpdate)
+    assert method.room_prior == 10.0 and isinstance(method.room_prior, float)
+    paper = read_settings({"method": "paper", "oracle_weight": 0.3}, {"weight": 0.6})
+    built = paper.method.build()
+    assert isinstance(built, PaperUpdate) and built.config.weight == 0.6  # [method] wins
+
+
+def test_study_method_options_are_checked_by_the_same_reading() -> None:
+    with pytest.raises(GreenlocError) as info:
+        check_method("paper", {"hear_pseudocounts": -3}, "method_options")
+    assert str(info.value) == ("method_options: hear_pseudocounts must be >= 0 (inf: "
+                               "hearing kept), got -3")
+    check_method("adaptive", {"play_mass_cap": math.inf, "em_iterations": 1}, "method_options")
 
 
 def test_a_command_line_setting_is_named_as_the_command_line_s() -> None:

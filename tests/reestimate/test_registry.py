@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 import pytest
@@ -22,6 +22,7 @@ from greenloc.reestimate import (
     make_update_method,
     register_update_method,
 )
+from greenloc.settings import Interval, Key, settings
 from tests.helpers_sensing import COORDS_M, control_model
 
 
@@ -89,3 +90,59 @@ def test_a_registered_method_round_trips_the_state_file(shift_registered: None,
     save_state(tmp_path / "s.npz", LocaliserState(loc))
     back = load_state(tmp_path / "s.npz").localiser
     assert isinstance(back.method, ShiftUpdate) and back.method.step_db == 3.0
+
+
+@settings
+class DampedShift:
+    """A toy method whose options are a settings model: its [method] table is read by
+    the layer."""
+
+    step_db: Annotated[float, Key(float, Interval(-10.0, 10.0), "dB added to every mean")
+                       ] = 1.0
+    name: ClassVar[str] = "damped-shift"
+
+    def update(self, model: GaussianHMM, evidence: PlayEvidence) -> GaussianHMM:
+        out = model.copy()
+        out.means_ = out.means_ + self.step_db
+        return out
+
+    def options(self) -> dict[str, Any]:
+        return {"step_db": self.step_db}
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        assert not state
+
+
+def test_a_method_that_is_a_settings_model_has_its_method_table_read_by_the_layer() -> None:
+    register_update_method(DampedShift.name, DampedShift)
+    try:
+        assert UPDATE_METHODS[DampedShift.name].settings is DampedShift
+        settings = read_settings({"method": "damped-shift"}, {"step_db": -2.5})
+        method = settings.method.build()
+        assert isinstance(method, DampedShift) and method.step_db == -2.5
+        with pytest.raises(GreenlocError) as info:
+            read_settings({"method": "damped-shift"}, {"step_db": 20}, "d.toml: [controller]")
+        assert str(info.value) == "d.toml: [method]: step_db must be in [-10, 10], got 20.0"
+        with pytest.raises(GreenlocError) as info:
+            read_settings({"method": "damped-shift"}, {"step": 2}, "d.toml: [controller]")
+        assert str(info.value) == ("d.toml: [method]: unknown option(s) step of the "
+                                   "'damped-shift' update method; valid options: step_db")
+    finally:
+        del UPDATE_METHODS[DampedShift.name]
+
+
+def test_a_method_without_a_settings_model_is_checked_by_building_it(
+        shift_registered: None) -> None:
+    assert UPDATE_METHODS["shift"].settings is None
+    with pytest.raises(GreenlocError) as info:
+        read_settings({"method": "shift"}, {"step": 2}, "d.toml: [controller]")
+    assert str(info.value) == ("d.toml: [method]: unknown option(s) step of the 'shift' "
+                               "update method; valid options: step_db")
+    with pytest.raises(GreenlocError) as info:
+        read_settings({"method": "shift"}, {"step_db": "x"}, "d.toml: [controller]")
+    assert str(info.value) == "d.toml: [method]: step_db must be a number, got 'x'"
+    assert read_settings({"method": "shift"}, {"step_db": 3.0}).method.build().options() == {
+        "step_db": 3.0}

@@ -9,7 +9,10 @@ with the studies (``method``, ``oracle_weight``, ``label_mode``, ``min_mass``,
 ``pir_hit_prob`` are accepted as their old names; ``missing``, the emission family:
 ``"hear"``, a missing reading as evidence, or ``"ignore"``, and ``hear_prior``).
 ``[method]`` holds the update method's own options (for ``method = "adaptive"``: ``room_prior``,
-``play_mass_cap``, ...), passed to :func:`~greenloc.reestimate.make_update_method`.
+``play_mass_cap``, ...), the keys of the method's settings model
+(:class:`~greenloc.reestimate.adaptive_settings.AdaptiveSettings`, the paper's
+:class:`~greenloc.reestimate.PaperUpdate`), read by the same layer and passed to
+:func:`~greenloc.reestimate.make_update_method`.
 Every key is declared once, on the model that owns it (:class:`ControllerTable` holds
 the controller's :class:`~greenloc.controller.ControllerSettings`, :class:`MethodKeys` and
 the fit's :class:`~greenloc.localiser.FitSettings`), the same keys ``greenloc validate``
@@ -184,13 +187,22 @@ def check_method(name: str, options: Mapping[str, Any], origin: str) -> None:
 
 
 def _check_method(method: MethodSettings, own: set[str], origin: str) -> None:
-    """Build the method once, so that a bad option fails before anything runs."""
-    defaults = make_update_method(method.name).options()
+    """Refuse an option the method does not take, naming those it takes; then read the
+    options with the method's settings model (:func:`~greenloc.settings.read`: a value
+    of the wrong type or out of range refused naming ``origin``). A method registered
+    without a settings model has each option checked against the type of its default
+    and is built once instead, so that a bad option fails before anything runs."""
+    model = UPDATE_METHODS[method.name].settings
+    defaults = flat_keys(model) if model is not None else \
+        make_update_method(method.name).options()
     unknown = sorted(own - set(defaults))
     if unknown:
         raise GreenlocError(f"{origin}: unknown option(s) {', '.join(unknown)} of the "
                             f"{method.name!r} update method; valid options: "
                             f"{', '.join(sorted(defaults))}")
+    if model is not None:
+        read(model, [(method.options, origin)], parse=False)
+        return
     for key in sorted(own):
         _check_option_type(key, method.options[key], defaults[key], origin)
     try:
@@ -200,8 +212,8 @@ def _check_method(method: MethodSettings, own: set[str], origin: str) -> None:
 
 
 def _check_option_type(key: str, value: Any, default: Any, origin: str) -> None:
-    """An option of the type of its default: true/false for a flag, a number for a
-    number (or none), text for text."""
+    """An option of a method without a settings model, of the type of its default:
+    true/false for a flag, a number for a number (or none), text for text."""
     if isinstance(default, bool):
         ok, what = isinstance(value, bool), "true or false"
     elif isinstance(default, int | float) or default is None:
