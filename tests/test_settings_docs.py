@@ -18,6 +18,8 @@ from greenloc.experiments.config import SimulationConfig, ValidationConfig
 from greenloc.home.deployment import Timing
 from greenloc.home.entries import ENTRY_DEFAULTS, AccessPointEntry, LocationEntry, OracleEntry
 from greenloc.live.config import LiveConfig
+from greenloc.reestimate import PaperUpdate
+from greenloc.reestimate.adaptive_settings import AdaptiveSettings
 from greenloc.settings import markdown_table, replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,6 +32,25 @@ _SIMULATION_NOTES = {
     "hear_prior": " (with `missing = \"hear\"`)",
 }
 """What the simulation's table says beside a key's own doc."""
+_ADAPTIVE_NOTES = {
+    "play_mass_cap": " (100 before issue 23: section 13)",
+    "hear_room_prior": " (section 11)",
+    "new_ap_readings": " (60 before issue 23)",
+    "weak_weight": " (1 before issue 23)",
+    "forget": " (1 before issue 23)",
+    "forget_every": " (the localiser calls `elapse` after a play it does not learn from)",
+    "gate": " (section 13)",
+}
+"""What adaptation.md's table says beside a key's own doc: the defaults' history."""
+_PAPER_NOTES = {
+    "weight": "; a deployment's or a study's `oracle_weight`",
+    "label_mode": "; the shared `label_mode` (default soft in a deployment)",
+    "min_mass": "; the shared `min_mass`",
+    "emission_pseudocounts": "; the shared `emission_pseudocounts` (default 300 in a "
+                             "deployment)",
+}
+"""What reestimation.md's table says beside a key's own doc: the shared setting that
+gives it."""
 
 TABLES: dict[tuple[str, str], Callable[[], str]] = {
     ("docs/validation.md", "ValidationConfig"):
@@ -38,6 +59,9 @@ TABLES: dict[tuple[str, str], Callable[[], str]] = {
         lambda: markdown_table(SimulationConfig, notes=_SIMULATION_NOTES),
     ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
     ("docs/live.md", "live"): lambda: markdown_table(LiveConfig),
+    ("docs/adaptation.md", "adaptive"): lambda: markdown_table(
+        AdaptiveSettings, notes=_ADAPTIVE_NOTES, defaults={"offset_prior": "none (off)"}),
+    ("docs/reestimation.md", "paper"): lambda: markdown_table(PaperUpdate, notes=_PAPER_NOTES),
     ("docs/format.md", "timing"): lambda: markdown_table(Timing),
     ("docs/format.md", "locations"): lambda: markdown_table(LocationEntry, defaults=ENTRY_DEFAULTS),
     ("docs/format.md", "access_points"):
