@@ -268,8 +268,12 @@ def test_the_probe_sees_a_study_loaded() -> None:
 
 MAX_CLASS_LINES = 200
 """The most lines a class may span, decorators and docstring included (issue 26)."""
-LONG_CLASSES_ALLOWED = frozenset({"greenloc.hmm.model.GaussianHMM"})
-"""The estimator: its surface is hmmlearn's."""
+LONG_CLASSES_ALLOWED = frozenset({"greenloc.hmm.model.GaussianHMM",
+                                  "greenloc.live.tracking.Tracking"})
+"""The estimator, ``GaussianHMM``: its surface is hmmlearn's. ``Tracking`` (204 lines):
+not by design but for now: the split of the live classes (issue 26) left its module to
+another change; its clock (``clock_to``, ``advance``, ``_jump``, ``_skip_to``) is the
+seam to take out. Named here so that no other class of live/ passes 200 lines."""
 
 
 def _long_classes(text: str, module: str) -> list[tuple[str, int]]:
@@ -286,10 +290,9 @@ def _long_classes(text: str, module: str) -> list[tuple[str, int]]:
     return found
 
 
-def test_no_class_outside_live_is_over_200_lines() -> None:
-    """Each class does one thing; the live service's classes are checked apart."""
+def test_no_class_is_over_200_lines() -> None:
+    """Each class does one thing, the live service's too."""
     long = [hit for path in sorted(ROOT.rglob("*.py"))
-            if path.relative_to(ROOT).parts[0] != "live"
             for hit in _long_classes(path.read_text(encoding="utf-8"), _module_name(path))]
     assert long == [], f"split these classes by role: {long}"
 

@@ -24,7 +24,6 @@ rest) and kept there once it is done.
 
 from __future__ import annotations
 
-import json
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -35,10 +34,14 @@ from typing import Any, Protocol, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from greenloc.atomic import write_with
 from greenloc.controller import S1, Settings, warm_up
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment
+from greenloc.live.bootstrap_checkpoint import BOOTSTRAP_FILE as BOOTSTRAP_FILE  # re-exported
+from greenloc.live.bootstrap_checkpoint import (
+    bootstrap_in_progress as bootstrap_in_progress,  # re-exported
+)
+from greenloc.live.bootstrap_checkpoint import checkpoint_arrays, load_checkpoint, save_checkpoint
 from greenloc.live.corrections import Corrections
 from greenloc.live.device import DeviceTrack
 from greenloc.live.estimate import WindowEstimate
@@ -56,9 +59,9 @@ from greenloc.localiser.folder import evidence_info, fit_info, oracles_info, tim
 from greenloc.localiser.prior import WEAK_HIT_PROB, PriorFilter
 from greenloc.observations import NO_LABEL, symmetric_weak_table, with_corrections
 
-BOOTSTRAP_FILE = "bootstrap.npz"
 MODEL_DIR = "model"
-"""The bootstrap's checkpoint and the model folder it writes, in the state folder."""
+"""The model folder the bootstrap writes, in the state folder (its checkpoint is
+:data:`~greenloc.live.bootstrap_checkpoint.BOOTSTRAP_FILE`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,45 +82,6 @@ class BootstrapPlan:
     rule: BootstrapRule
     settings: Settings
     pir_table: NDArray[np.float64] | None = None
-
-
-def bootstrap_in_progress(root: Path) -> bool:
-    """Whether the state folder ``root`` holds a bootstrap that is not over."""
-    path = root / BOOTSTRAP_FILE
-    if not path.is_file():
-        return False
-    return not _read_meta(path)["done"]
-
-
-def _read_meta(path: Path) -> dict[str, Any]:
-    """The meta of the bootstrap checkpoint ``path``: a JSON object with ``done``."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-    except (OSError, ValueError, KeyError, EOFError) as exc:
-        raise GreenlocError(f"{path}: unreadable bootstrap checkpoint ({exc}); the state "
-                            "folder is damaged") from None
-    if not isinstance(meta, dict) or meta.get("format") != "greenloc-bootstrap":
-        wrong = ["format"]
-    else:
-        wrong = [k for k, kind in _META_KINDS.items() if not isinstance(meta.get(k), kind)
-                 or isinstance(meta.get(k), bool) != (kind is bool)
-                 or (isinstance(meta[k], float) and not np.isfinite(meta[k]))]
-        if not wrong and not (all(isinstance(d, str) for d in meta["devices"]) and all(
-                isinstance(p, int) and not isinstance(p, bool)
-                for p in meta["next_play"].values())):
-            wrong = ["devices", "next_play"]
-    if wrong:
-        raise GreenlocError(f"{path}: not a bootstrap checkpoint (its meta's "
-                            f"{', '.join(wrong)} missing or of the wrong type); the state "
-                            "folder is damaged: use a new --state folder")
-    return meta
-
-
-_META_KINDS: dict[str, type | tuple[type, ...]] = {
-    "done": bool, "plays": int, "seconds": (int, float), "energy_j": (int, float),
-    "devices": list, "next_play": dict}
-"""The type of each entry of a bootstrap checkpoint's meta (a bool is no number)."""
 
 
 class BootstrapTrack(DeviceTrack):
@@ -329,7 +293,9 @@ class Bootstrap:
         self.fit_play: int | None = None
         """The play after which it started: the model takes the next one."""
         if self.path.is_file():
-            self._load()
+            meta = load_checkpoint(self.path, self.evidence)
+            self.energy_j, self.done = float(meta["energy_j"]), bool(meta["done"])
+            self.next_play = {str(d): int(p) for d, p in meta["next_play"].items()}
             if not self.done and self.next_play and self.ready():
                 # the rule ended the bootstrap at its last checkpointed play: fit again
                 self.start_fit(max(self.next_play.values()) - 1)
@@ -444,49 +410,12 @@ class Bootstrap:
     # ------------------------------------------------------------ checkpoint
     def snapshot(self) -> dict[str, Any]:
         """What :meth:`save` writes, copied (for the writer thread)."""
-        ev = self.evidence
-        meta: dict[str, Any] = {
-            "format": "greenloc-bootstrap", "version": 1, "done": self.done,
-            "plays": ev.plays, "seconds": ev.seconds, "energy_j": self.energy_j,
-            "next_play": dict(self.next_play), "devices": sorted(ev.rss_dbm),
-            "min_windows": self.rule.min_windows, "max_seconds": self.rule.max_seconds}
-        arrays: dict[str, Any] = {"meta": np.array(json.dumps(meta)),
-                                  "counts": ev.counts.copy()}
-        for i, device in enumerate(meta["devices"]):
-            for j, (x, h, w) in enumerate(zip(ev.rss_dbm[device], ev.hard_states[device],
-                                              ev.weak_states[device], strict=True)):
-                arrays[f"rss_{i}_{j}"], arrays[f"hard_{i}_{j}"] = x, h
-                arrays[f"weak_{i}_{j}"] = w
-        return arrays
+        return checkpoint_arrays(self.evidence, self.done, self.energy_j, self.next_play,
+                                 self.rule)
 
     def save(self, arrays: dict[str, Any]) -> None:
         """Write a :meth:`snapshot` atomically."""
-        write_with(self.path, lambda fh: np.savez(fh, **arrays), binary=True)
-
-    def _load(self) -> None:
-        try:
-            meta = _read_meta(self.path)
-            with np.load(self.path, allow_pickle=False) as data:
-                counts = np.asarray(data["counts"], dtype=np.int64)
-                files = {k: np.asarray(data[k]) for k in data.files}
-        except (OSError, ValueError, KeyError) as exc:
-            raise GreenlocError(f"{self.path}: unreadable bootstrap checkpoint ({exc}); the "
-                                "state folder is damaged") from None
-        if counts.shape != (self.deployment.n_locations,):
-            raise GreenlocError(f"{self.path}: not a bootstrap of this deployment; use a new "
-                                "--state folder")
-        ev = self.evidence
-        for i, device in enumerate(meta["devices"]):
-            j = 0
-            while f"rss_{i}_{j}" in files:
-                ev.rss_dbm.setdefault(device, []).append(files[f"rss_{i}_{j}"])
-                ev.hard_states.setdefault(device, []).append(files[f"hard_{i}_{j}"])
-                ev.weak_states.setdefault(device, []).append(files[f"weak_{i}_{j}"])
-                j += 1
-        ev.counts, ev.plays, ev.seconds = counts, int(meta["plays"]), float(meta["seconds"])
-        self.energy_j = float(meta["energy_j"])
-        self.done = bool(meta["done"])
-        self.next_play = {str(d): int(p) for d, p in meta["next_play"].items()}
+        save_checkpoint(self.path, arrays)
 
     def resume_tracks(self, play_windows: int, n_aps: int) -> list[DeviceTrack]:
         """The devices of a bootstrap in progress, each from its next play."""
