@@ -236,7 +236,39 @@ BAD: list[tuple[str, str, list[str]]] = [
 ]
 
 
-@pytest.mark.parametrize(("text", "patterns"), [pytest.param(t, p, id=i) for i, t, p in BAD])
+def _actuator(line: str, *, where: str = "switch_on_j = 2.0\n") -> str:
+    """TOML with ``line`` added after ``where`` (in the camera's entry by default)."""
+    return edit(where, f"{where}{line}\n")
+
+
+_IN_ORACLE = r": line \d+: \[\[oracles\]\] "
+BAD_ACTUATORS: list[tuple[str, str, list[str]]] = [
+    ("frigate for a pir", _actuator('actuator = "frigate_detect"',
+                                    where='covers = ["living", "kitchen"]\n'),
+     [_IN_ORACLE, r"'pir:downstairs': .*'frigate_detect' switches a Frigate camera; this "
+      r"oracle is a weak pir"]),
+    ("keys on a frigate actuator",
+     _actuator('actuator = { type = "frigate_detect", payload_on = "ON" }'),
+     [_IN_ORACLE, r"actuator 'frigate_detect' takes no other key"]),
+    ("a type that is no name", _actuator('actuator = { type = 3 }'),
+     [_IN_ORACLE, r"actuator needs a type \(a name\)"]),
+    ("a door contact on a plug",
+     _actuator('sensor = "door"\nactuator = { type = "tasmota", device = "p" }',
+               where='covers = ["living", "kitchen"]\n'),
+     [_IN_ORACLE, r"a door contact runs on its battery"]),
+    ("a misspelt plug", _actuator('actuator = "relay"'),
+     [_IN_ORACLE, r"actuator type must be one of .*\(or a switch preset 'tasmota', "
+      r"'zigbee2mqtt'\), got 'relay'"]),
+    ("a misspelt plug's table", _actuator('actuator = { type = "relay", device = "p" }'),
+     [_IN_ORACLE, r"\(or a switch preset 'tasmota', 'zigbee2mqtt'\), got 'relay'"]),
+]
+"""The format's rules of an actuator (a switch's name among them, so that every command
+refuses a misspelt plug), read through the same test as :data:`BAD`; a switch's own keys
+are checked by the live service (tests/live/test_switches.py), with the same prefix."""
+
+
+@pytest.mark.parametrize(("text", "patterns"), [pytest.param(t, p, id=i) for i, t, p in
+                                                [*BAD, *BAD_ACTUATORS]])
 def test_bad_deployment_names_file_line_and_problem(tmp_path: Path, text: str,
                                                     patterns: list[str]) -> None:
     path = write(tmp_path, text)
@@ -291,11 +323,16 @@ def test_the_writer_writes_every_sensor_type(tmp_path: Path) -> None:
     assert 'sensor = "pir"' in text
 
 
+def _one_room(*oracles: Oracle) -> Deployment:
+    """A deployment ``x`` built in Python: one location ``a``, one access point."""
+    return Deployment(name="x", locations=("a",), coords_m=np.zeros((1, 3)), ap_names=("ap",),
+                      oracles=oracles)
+
+
 def test_an_oracle_built_in_python_is_checked_too() -> None:
     with pytest.raises(GreenlocError,
                        match=r"deployment 'x': \[\[oracles\]\] 'door': sensor must be one of"):
-        Deployment(name="x", locations=("a",), coords_m=np.zeros((1, 3)), ap_names=("ap",),
-                   oracles=(Oracle("door", "weak", ("a",), sensor="reed"),))
+        _one_room(Oracle("door", "weak", ("a",), sensor="reed"))
 
 
 # ----------------------------------------------------------------------------- play length
@@ -349,65 +386,22 @@ def test_an_oracle_names_its_actuator_and_a_switch_is_kept_as_written(tmp_path: 
     assert "actuator" not in deployment_toml(read_deployment(write(tmp_path)))  # defaults
 
 
-BAD_ACTUATORS = [
-    ("frigate for a pir", None, r"'pir:downstairs': .*'frigate_detect' switches a Frigate "
-     r"camera; this oracle is a weak pir"),
-    ("keys on a frigate actuator", 'actuator = { type = "frigate_detect", payload_on = "ON" }',
-     r"actuator 'frigate_detect' takes no other key"),
-    ("a type that is no name", 'actuator = { type = 3 }', r"actuator needs a type \(a name\)"),
-    ("a door contact on a plug", None, r"a door contact runs on its battery"),
-    ("a misspelt plug", 'actuator = "relay"',
-     r"actuator type must be one of .*\(or a switch preset 'tasmota', 'zigbee2mqtt'\), "
-     r"got 'relay'"),
-    ("a misspelt plug's table", 'actuator = { type = "relay", device = "p" }',
-     r"\(or a switch preset 'tasmota', 'zigbee2mqtt'\), got 'relay'"),
-]
-"""The format's rules of an actuator (a switch's name among them, so that every command
-refuses a misspelt plug); a switch's own keys are checked by the live service
-(tests/live/test_switches.py), with the same prefix."""
-
-
-@pytest.mark.parametrize(("line", "pattern"), [pytest.param(li, p, id=i)
-                                               for i, li, p in BAD_ACTUATORS])
-def test_a_bad_actuator_names_the_file_the_oracle_and_the_key(tmp_path: Path, line: str | None,
-                                                              pattern: str) -> None:
-    if line is None and "door" in pattern:
-        text = TOML.replace('covers = ["living", "kitchen"]\n',
-                            'covers = ["living", "kitchen"]\nsensor = "door"\n'
-                            'actuator = { type = "tasmota", device = "p" }\n')
-    elif line is None:
-        text = TOML.replace('covers = ["living", "kitchen"]\n',
-                            'covers = ["living", "kitchen"]\nactuator = "frigate_detect"\n')
-    else:
-        text = TOML.replace("switch_on_j = 2.0\n", f"switch_on_j = 2.0\n{line}\n")
-    path = write(tmp_path, text)
-    with pytest.raises(GreenlocError) as info:
-        read_deployment(path)
-    message = str(info.value)
-    assert message.startswith(f"{path}: line "), message
-    assert "[[oracles]]" in message and "\n" not in message
-    assert re.search(pattern, message), message
-
-
 def test_an_actuator_is_what_energy_reads_and_a_switch_comes_with_its_table() -> None:
-    kw = {"name": "x", "locations": ("a",), "coords_m": np.zeros((1, 3)), "ap_names": ("ap",)}
     with pytest.raises(GreenlocError, match="actuator type must be one of 'frigate_detect'"):
-        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="relay"),))
+        _one_room(Oracle("cam", "hard", ("a",), actuator="relay"))
     # a misspelt plug is no plug: refused by the format, so run and fit refuse it too
     for switch in ("relay", {"type": "relay", "device": "p"}):
         with pytest.raises(GreenlocError, match=r"\(or a switch preset 'tasmota', "
                                                 r"'zigbee2mqtt'\), got 'relay'"):
-            Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="switch",
-                                             switch=switch),))
+            _one_room(Oracle("cam", "hard", ("a",), actuator="switch", switch=switch))
     with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):
-        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="switch"),))
+        _one_room(Oracle("cam", "hard", ("a",), actuator="switch"))
     with pytest.raises(GreenlocError, match=r"a switch \(and only a switch\) is described"):
-        Deployment(**kw, oracles=(Oracle("cam", "hard", ("a",), actuator="never",
-                                         switch={"type": "tasmota", "device": "p"}),))
+        _one_room(Oracle("cam", "hard", ("a",), actuator="never",
+                         switch={"type": "tasmota", "device": "p"}))
 
 
 def test_a_door_contact_is_never_switched() -> None:
     with pytest.raises(GreenlocError, match="a door contact runs on its battery"):
-        Deployment(name="x", locations=("a",), coords_m=np.zeros((1, 3)), ap_names=("ap",),
-                   oracles=(Oracle("door", "weak", ("a",), sensor="door", actuator="switch",
-                                   switch={"type": "tasmota", "device": "p"}),))
+        _one_room(Oracle("door", "weak", ("a",), sensor="door", actuator="switch",
+                         switch={"type": "tasmota", "device": "p"}))

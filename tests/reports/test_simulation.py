@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -117,19 +118,37 @@ def test_single_layout_std_is_nan(records: pd.DataFrame) -> None:
     assert one["err_control_m_std"].isna().all()
 
 
-def _line(fig: Figure, label: str) -> np.ndarray:
+def figure_line(fig: Figure, label: str) -> np.ndarray:
+    """The y values of the line ``label`` of a report figure (the validation's too)."""
     for line in fig.axes[0].get_lines():
         if line.get_label() == label:
             return np.asarray(line.get_ydata(), dtype=float)
     raise AssertionError(f"no line {label!r}")
 
 
+def assert_each_refuses_naming(calls: list[Callable[[], object]], columns: list[str]) -> None:
+    """Each call refuses records without ``columns``, naming every one of them."""
+    for call in calls:
+        with pytest.raises(GreenlocError) as info:
+            call()
+        for col in columns:
+            assert col in str(info.value)
+
+
+def assert_links_resolve(text: str, out: Path, at_least: int) -> None:
+    """The report's Markdown links (``at_least`` of them) are files under ``out``."""
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert len(links) >= at_least
+    for link in links:
+        assert (out / link).is_file(), link
+
+
 def test_figure_error_vs_coverage_values(records: pd.DataFrame) -> None:
     fig = figure_error_vs_coverage(records, "greedy")
     assert isinstance(fig, Figure)
-    np.testing.assert_allclose(_line(fig, "Control"), [4.0, 4.0])
-    np.testing.assert_allclose(_line(fig, "Reinforced (RSS only)"), [2.845, 2.345])
-    np.testing.assert_allclose(_line(fig, "Underlying"), [1.0, 1.0])
+    np.testing.assert_allclose(figure_line(fig, "Control"), [4.0, 4.0])
+    np.testing.assert_allclose(figure_line(fig, "Reinforced (RSS only)"), [2.845, 2.345])
+    np.testing.assert_allclose(figure_line(fig, "Underlying"), [1.0, 1.0])
     assert len(fig.axes[0].collections) == 3  # bands of Control, RSS only, Underlying
     fig = figure_error_vs_coverage(records, "greedy", show_system=False, band="ci95")
     labels = [line.get_label() for line in fig.axes[0].get_lines()]
@@ -142,10 +161,10 @@ def test_figure_error_vs_coverage_values(records: pd.DataFrame) -> None:
 
 def test_figure_dependence_values(records: pd.DataFrame) -> None:
     fig = figure_dependence_vs_play(records, "greedy")
-    share = _line(fig, "Share of runs in S1 at this play")
+    share = figure_line(fig, "Share of runs in S1 at this play")
     expected = np.repeat([1.0, 2 / 3, 1 / 3, 0.0], [3, 3, 3, N_PLAYS - 9])
     np.testing.assert_allclose(share, expected)
-    cumulative = _line(fig, "Cumulative dependence (plays 1..t)")
+    cumulative = figure_line(fig, "Cumulative dependence (plays 1..t)")
     assert cumulative[0] == pytest.approx(1.0)
     assert cumulative[-1] == pytest.approx(0.2)
     np.testing.assert_allclose(fig.axes[0].get_lines()[0].get_xdata(), np.arange(1, 31))
@@ -153,16 +172,16 @@ def test_figure_dependence_values(records: pd.DataFrame) -> None:
 
 def test_figure_error_vs_play_values_and_filter(records: pd.DataFrame) -> None:
     fig = figure_error_vs_play(records, "softmax", {"coverage": 1.0})
-    rss = _line(fig, "Reinforced (RSS only)")
+    rss = figure_line(fig, "Reinforced (RSS only)")
     np.testing.assert_allclose(rss, 2.1 + 0.01 * np.arange(N_PLAYS) - 1.0)
-    np.testing.assert_allclose(_line(fig, "Control"), 4.0)
-    system = _line(fig, "Reinforced (system output)")
+    np.testing.assert_allclose(figure_line(fig, "Control"), 4.0)
+    system = figure_line(fig, "Reinforced (system output)")
     assert system[0] == pytest.approx(rss[0] - 0.5)
     assert system[-1] == pytest.approx(rss[-1])
     caption = fig._supxlabel.get_text()  # type: ignore[attr-defined]
     assert "coverage = 1.0" in caption and "3 layout runs" in caption
     fig = figure_error_vs_play(records, "greedy", "coverage < 0.9 and layout == 0")
-    np.testing.assert_allclose(_line(fig, "Control"), 3.0)
+    np.testing.assert_allclose(figure_line(fig, "Control"), 3.0)
 
 
 def test_filter_errors(records: pd.DataFrame) -> None:
@@ -212,13 +231,9 @@ def test_unknown_policy_has_no_claim() -> None:
 @pytest.mark.parametrize("drop", [["err_control_m"], ["mode", "play"]])
 def test_missing_columns(records: pd.DataFrame, drop: list[str]) -> None:
     bad = records.drop(columns=drop)
-    for call in (lambda: summarise_simulation(bad),
-                 lambda: figure_error_vs_play(bad, "greedy"),
-                 lambda: paper_comparison_simulation(bad)):
-        with pytest.raises(GreenlocError) as info:
-            call()
-        for col in drop:
-            assert col in str(info.value)
+    assert_each_refuses_naming([lambda: summarise_simulation(bad),
+                                lambda: figure_error_vs_play(bad, "greedy"),
+                                lambda: paper_comparison_simulation(bad)], drop)
 
 
 def test_bad_records(records: pd.DataFrame) -> None:
@@ -232,10 +247,6 @@ def test_bad_records(records: pd.DataFrame) -> None:
         summarise_simulation(pd.concat([records, records.iloc[:1]]))
     with pytest.raises(GreenlocError, match="coverage"):
         summarise_simulation(records.assign(coverage=0.0))
-
-
-def _links(markdown: str) -> list[str]:
-    return re.findall(r"\]\(([^)]+)\)", markdown)
 
 
 def test_write_simulation_report(records: pd.DataFrame, tmp_path: Path) -> None:
@@ -259,10 +270,7 @@ def test_write_simulation_report(records: pd.DataFrame, tmp_path: Path) -> None:
             path = figs / (stem + ext)
             assert path.is_file() and path.stat().st_size > 1000, path
     assert not (figs / "fig03_error_vs_coverage_epsilon-greedy.png").exists()
-    links = _links(text)
-    assert len(links) >= 18
-    for link in links:
-        assert (out / link).is_file(), link
+    assert_links_resolve(text, out, 18)
     summary = pd.read_csv(out / "summary.csv")
     pd.testing.assert_frame_equal(summary, summarise_simulation(records), check_dtype=False)
     assert (out / "paper_comparison.csv").stat().st_size > 0

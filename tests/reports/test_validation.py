@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from matplotlib.figure import Figure
 
 from greenloc.atomic import TEMP_SUFFIX
 from greenloc.errors import GreenlocError
@@ -35,6 +34,11 @@ from greenloc.reports import (
     table2,
     table2_markdown,
     write_validation_report,
+)
+from tests.reports.test_simulation import (
+    assert_each_refuses_naming,
+    assert_links_resolve,
+    figure_line,
 )
 
 N_PLAYS = 20
@@ -179,23 +183,16 @@ def test_markdown_beside_paper(records: pd.DataFrame) -> None:
     assert "| 30 % ours | 30 % paper |" in md_other and "—" in md_other
 
 
-def _line(fig: Figure, label: str) -> np.ndarray:
-    for line in fig.axes[0].get_lines():
-        if line.get_label() == label:
-            return np.asarray(line.get_ydata(), dtype=float)
-    raise AssertionError(f"no line {label!r}")
-
-
 def test_figures(records: pd.DataFrame) -> None:
     fig = figure_validation_dependence(records, "greedy", "A", bins=4)
-    np.testing.assert_allclose(_line(fig, "Share of runs in S1"), [0.75, 0.5, 0.25, 0.0])
+    np.testing.assert_allclose(figure_line(fig, "Share of runs in S1"), [0.75, 0.5, 0.25, 0.0])
     np.testing.assert_allclose(fig.axes[0].get_lines()[0].get_xdata(), [25, 50, 75, 100])
     fig = figure_validation_dependence(records, "greedy", "A", x="play")
-    assert _line(fig, "Share of runs in S1")[0] == pytest.approx(0.75)
-    assert _line(fig, "Cumulative dependence")[-1] == pytest.approx(7.5 / 20)
+    assert figure_line(fig, "Share of runs in S1")[0] == pytest.approx(0.75)
+    assert figure_line(fig, "Cumulative dependence")[-1] == pytest.approx(7.5 / 20)
     fig = figure_validation_error(records, "greedy", "A", bins=2)
-    np.testing.assert_allclose(_line(fig, "Control"), [6.5, 6.5])
-    np.testing.assert_allclose(_line(fig, "Reinforced (RSS only)"),
+    np.testing.assert_allclose(figure_line(fig, "Control"), [6.5, 6.5])
+    np.testing.assert_allclose(figure_line(fig, "Reinforced (RSS only)"),
                                [4 - 0.45 - 0.3, 4 - 1.45 - 0.3])
     fig = figure_validation_error(records, "greedy", "A", show_rss=False, band="ci95")
     assert len(fig.axes[0].get_lines()) == 2 + 2  # two curves, two point markers
@@ -208,12 +205,9 @@ def test_figures(records: pd.DataFrame) -> None:
 @pytest.mark.parametrize("drop", [["fraction"], ["scenario", "err_reinforced_rss_m"]])
 def test_missing_columns(records: pd.DataFrame, drop: list[str]) -> None:
     bad = records.drop(columns=drop)
-    for call in (lambda: table1(bad), lambda: table2(bad),
-                 lambda: figure_validation_dependence(bad, "greedy", "A")):
-        with pytest.raises(GreenlocError) as info:
-            call()
-        for col in drop:
-            assert col in str(info.value)
+    assert_each_refuses_naming([lambda: table1(bad), lambda: table2(bad),
+                                lambda: figure_validation_dependence(bad, "greedy", "A")],
+                               drop)
 
 
 def test_bad_records(records: pd.DataFrame) -> None:
@@ -250,10 +244,7 @@ def test_write_validation_report(records: pd.DataFrame, tmp_path: Path) -> None:
                      f"fig17_error_epsilon-greedy_{scenario}"):
             for ext in (".png", ".pdf"):
                 assert (figs / (stem + ext)).stat().st_size > 1000, stem + ext
-    links = re.findall(r"\]\(([^)]+)\)", text)
-    assert len(links) >= 24
-    for link in links:
-        assert (out / link).is_file(), link
+    assert_links_resolve(text, out, 24)
     paired = pd.read_csv(out / "paired_test.csv")
     assert set(paired["scenario"]) == {"A", "B"}
     assert not [p for p in out.rglob("*") if p.name.endswith(TEMP_SUFFIX)]
