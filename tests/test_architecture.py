@@ -268,12 +268,8 @@ def test_the_probe_sees_a_study_loaded() -> None:
 
 MAX_CLASS_LINES = 200
 """The most lines a class may span, decorators and docstring included (issue 26)."""
-LONG_CLASSES_ALLOWED = frozenset({"greenloc.hmm.model.GaussianHMM",
-                                  "greenloc.live.tracking.Tracking"})
-"""The estimator, ``GaussianHMM``: its surface is hmmlearn's. ``Tracking`` (204 lines):
-not by design but for now: the split of the live classes (issue 26) left its module to
-another change; its clock (``clock_to``, ``advance``, ``_jump``, ``_skip_to``) is the
-seam to take out. Named here so that no other class of live/ passes 200 lines."""
+LONG_CLASSES_ALLOWED = frozenset({"greenloc.hmm.model.GaussianHMM"})
+"""The estimator, ``GaussianHMM``: its surface is hmmlearn's."""
 
 
 def _long_classes(text: str, module: str) -> list[tuple[str, int]]:

@@ -54,6 +54,33 @@ class PlayEnds:
         self._shares: tuple[int, dict[str, dict[str, Any]]] | None = None
         """The due play and each of its devices' share of its energy (booked once, when
         its first device is processed)."""
+        self._due: list[int] = []
+        """The plays that ended and wait for :meth:`process`, oldest first."""
+
+    @property
+    def due(self) -> bool:
+        """Whether ended plays wait for :meth:`process`."""
+        return bool(self._due)
+
+    def queue(self, play: int) -> None:
+        """Play ``play`` ended: it waits for :meth:`process`."""
+        self._due.append(play)
+
+    def process(self, tracks: dict[str, DeviceTrack], grid: PlayGrid | None,
+                oracles: OracleTracker, weak_table: NDArray[Any] | None,
+                budget_s: float | None = None) -> bool:
+        """Process the plays that are over: localise, reward, learn, choose.
+
+        With ``budget_s`` it stops once that much time has gone (after at least one
+        device), so that the service can serve the network between devices; call it
+        again until it returns True (all done)."""
+        deadline = None if budget_s is None else time.monotonic() + budget_s
+        while self._due:
+            assert grid is not None  # a play ended: the grid has started
+            if not self.close(self._due[0], tracks, grid, oracles, weak_table, deadline):
+                return False
+            self._due.pop(0)
+        return True
 
     def close(self, play: int, tracks: dict[str, DeviceTrack], grid: PlayGrid,
               oracles: OracleTracker, weak_table: NDArray[Any] | None,

@@ -11,7 +11,6 @@ journal).
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 from numpy.typing import NDArray
@@ -146,7 +145,6 @@ class Tracking:
         calls it outside the network's callbacks, so the estimates go out first)."""
         self.lag_windows = 0
         """The live estimates' fixed lag (``[live] lag_windows``)."""
-        self._due: list[int] = []
 
     # ------------------------------------------------------------ state
     def header(self) -> dict[str, Any]:
@@ -266,7 +264,7 @@ class Tracking:
     def _close_window(self, window: int) -> None:
         assert self.grid is not None
         play, local = divmod(window, self.play_windows)
-        if local == 0 and self._due:
+        if local == 0 and self.ends.due:
             self.process_due()
         start, end = self.grid.window_start(window), self.grid.window_start(window + 1)
         for track in self.tracks.values():
@@ -277,7 +275,7 @@ class Tracking:
             for track in self.tracks.values():
                 if track.open_play == play:
                     track.end_play()
-            self._due.append(play)
+            self.ends.queue(play)
             self.sink.play_started(play + 1, {**self.header(), "window": window + 1})
             if not self.defer_plays:
                 self.process_due()
@@ -285,22 +283,10 @@ class Tracking:
     @property
     def due(self) -> bool:
         """Whether ended plays wait for :meth:`process_due`."""
-        return bool(self._due)
+        return self.ends.due
 
     def process_due(self, budget_s: float | None = None) -> bool:
-        """Process the plays that are over: localise, reward, learn, choose.
-
-        With ``budget_s`` it stops once that much time has gone (after at least one
-        device), so that the service can serve the network between devices; call it
-        again until it returns True (all done)."""
-        deadline = None if budget_s is None else time.monotonic() + budget_s
-        while self._due:
-            if not self._close_play(self._due[0], deadline):
-                return False
-            self._due.pop(0)
-        return True
-
-    def _close_play(self, play: int, deadline: float | None) -> bool:
-        assert self.grid is not None
-        return self.ends.close(play, self.tracks, self.grid, self.oracles, self.weak_table,
-                               deadline)
+        """Process the plays that are over (:meth:`PlayEnds.process
+        <greenloc.live.playends.PlayEnds.process>`, in slices of ``budget_s``)."""
+        return self.ends.process(self.tracks, self.grid, self.oracles, self.weak_table,
+                                 budget_s)
