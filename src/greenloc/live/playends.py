@@ -12,6 +12,7 @@ play is assembled by the recording reader's rules and is one Algorithm-1 step
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -66,18 +67,17 @@ class PlayEnds:
         """Play ``play`` ended: it waits for :meth:`process`."""
         self._due.append(play)
 
-    def process(self, tracks: dict[str, DeviceTrack], grid: PlayGrid | None,
-                oracles: OracleTracker, weak_table: NDArray[Any] | None,
+    def process(self, close: Callable[[int, float | None], bool],
                 budget_s: float | None = None) -> bool:
-        """Process the plays that are over: localise, reward, learn, choose.
+        """Process the plays that are over, oldest first, each by ``close(play,
+        deadline)`` (:meth:`close` with the tracking core's devices and detections).
 
         With ``budget_s`` it stops once that much time has gone (after at least one
         device), so that the service can serve the network between devices; call it
         again until it returns True (all done)."""
         deadline = None if budget_s is None else time.monotonic() + budget_s
         while self._due:
-            assert grid is not None  # a play ended: the grid has started
-            if not self.close(self._due[0], tracks, grid, oracles, weak_table, deadline):
+            if not close(self._due[0], deadline):
                 return False
             self._due.pop(0)
         return True

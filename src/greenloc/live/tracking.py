@@ -286,7 +286,12 @@ class Tracking:
         return self.ends.due
 
     def process_due(self, budget_s: float | None = None) -> bool:
-        """Process the plays that are over (:meth:`PlayEnds.process
-        <greenloc.live.playends.PlayEnds.process>`, in slices of ``budget_s``)."""
-        return self.ends.process(self.tracks, self.grid, self.oracles, self.weak_table,
-                                 budget_s)
+        """Process the plays that are over: localise, reward, learn, choose
+        (:meth:`PlayEnds.process <greenloc.live.playends.PlayEnds.process>`, in slices
+        of ``budget_s``)."""
+        return self.ends.process(self._close_play, budget_s)
+
+    def _close_play(self, play: int, deadline: float | None) -> bool:
+        assert self.grid is not None
+        return self.ends.close(play, self.tracks, self.grid, self.oracles, self.weak_table,
+                               deadline)
