@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import gc
 import os
@@ -27,8 +28,9 @@ from greenloc.experiments.config import (
     build_config,
     read_section,
 )
-from greenloc.localiser.bootstrap import MAX_SECONDS, BootstrapRule
-from greenloc.settings import default_text, flat_keys, flat_values
+from greenloc.live.options import BROKER_KEYS, ReplayOptions, ServeOptions
+from greenloc.localiser.bootstrap import BootstrapRule
+from greenloc.settings import OneOf, default_text, flat_keys, flat_values
 
 
 class _OneLineError(click.ClickException):
@@ -178,15 +180,38 @@ def _help(doc: str, default: Any) -> str:
     return f"{doc[:1].upper()}{doc[1:]} (default {shown})."
 
 
+def _defaults(cls: type) -> dict[str, Any]:
+    """The defaults of a settings model's keys, by key (a required key has none)."""
+    fields = cls.__pydantic_fields__  # type: ignore[attr-defined]
+    if not any(info.is_required() for info in fields.values()):
+        return flat_values(cls())
+    return {name: info.default for name, info in fields.items() if not info.is_required()}
+
+
+def _joined(ctx: click.Context, param: click.Parameter, values: tuple[str, ...]
+            ) -> str | None:
+    """A repeatable option's values as one comma-separated text (None: not given)."""
+    return ",".join(values) if values else None
+
+
 def _options_of(cls: type, names: Sequence[str], *, options: Mapping[str, str] | None = None,
-                context: str = "") -> Callable[[Any], Any]:
+                context: str = "", metavars: Mapping[str, str] | None = None,
+                choices: Sequence[str] = (), shown_defaults: bool = True
+                ) -> Callable[[Any], Any]:
     """The click options of the keys ``names`` of a settings model, made from their
-    keys (type, doc) and defaults: ``--name`` for ``name`` (and ``--old`` for an old
-    name of :data:`KEY_ALIASES`), a comma-separated list for a list, a flag for a
-    flag. ``options`` names a key's option otherwise (serve's ``bootstrap_windows`` is
-    the rule's ``min_windows``); ``context`` begins each help. Every option defaults to
-    None (not given)."""
-    keys, defaults = flat_keys(cls), flat_values(cls())
+    keys (type, range, doc) and defaults: ``--name`` for ``name`` (and ``--old`` for an
+    old name of :data:`KEY_ALIASES`), a comma-separated list for a list, a path for a
+    path, a flag for a flag (``--no-name`` for one on by default, which turns it off), a
+    repeatable option (its values joined by commas) for a key whose rule says
+    ``multiple``, a required option for a key without a default; the help gives the
+    range of a rule that says ``in_help``. ``options`` names a key's option otherwise
+    (serve's ``bootstrap_windows`` is the rule's ``min_windows``); ``context`` begins
+    each help; ``metavars`` (else the rule's ``metavar``) names a value in the help;
+    the keys of ``choices`` (:class:`~greenloc.settings.OneOf` names) are click's
+    choices, refused by click; without ``shown_defaults`` the help shows no default
+    (an option that turns a feature on). Every option not required defaults to None
+    (not given)."""
+    keys, defaults = flat_keys(cls), _defaults(cls)
     old = {new: name for name, new in KEY_ALIASES.items()}
 
     def add(fn: Any) -> Any:
@@ -194,12 +219,36 @@ def _options_of(cls: type, names: Sequence[str], *, options: Mapping[str, str] |
             key = keys[name]
             param = (options or {}).get(name, name)
             flags = [f"--{n.replace('_', '-')}" for n in (param, old.get(name)) if n]
-            text = _help(context + key.doc, defaults[name])
+            required = name not in defaults and not key.optional
+            default = defaults.get(name) if shown_defaults else None
+            doc = key.doc
+            if getattr(key.range, "in_help", False):
+                doc = f"{doc}, {key.range.requirement(key.kind is int)}"
+            text = _help(context + doc, default)
+            if key.kind is bool and defaults.get(name) is True:
+                flags = [f"--no-{param.replace('_', '-')}"]
+                doc = f"do not {key.doc}"
+                fn = click.option(*flags, param, is_flag=True, flag_value=False, default=None,
+                                  help=_help(context + doc, None))(fn)
+                continue
             if key.kind is bool:
                 fn = click.option(*flags, param, is_flag=True, default=None, help=text)(fn)
+                continue
+            kind: Any = str if key.many else key.kind
+            if name in choices:
+                assert isinstance(key.range, OneOf), name
+                kind = click.Choice(key.range.choices)
+            elif key.kind is Path:
+                kind = click.Path(path_type=Path)
+            metavar = (metavars or {}).get(name, getattr(key.range, "metavar", None))
+            extra: dict[str, Any] = {"multiple": True, "callback": _joined} \
+                if getattr(key.range, "multiple", False) else {}
+            if required:
+                extra["required"] = True
             else:
-                kind = str if key.many else key.kind
-                fn = click.option(*flags, param, type=kind, default=None, help=text)(fn)
+                extra["default"] = None
+            fn = click.option(*flags, param, type=kind, metavar=metavar, help=text,
+                              **extra)(fn)
         return fn
     return add
 
@@ -485,17 +534,16 @@ def _folder_of(deployment_file: Path) -> Path:
                    "deployment's [controller] policy, else epsilon-greedy).")
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
 @_method_options
-@click.option("--bootstrap", "bootstrap_windows", type=int, default=None, metavar="N",
-              help="Instead of --train or --model: greenloc serve's bootstrap, the oracles "
-                   "on until every location they cover has N windows of evidence (or "
-                   "--bootstrap-seconds), the first model fitted from them; the rest of the "
-                   "stream is run.")
+@_options_of(BootstrapRule, ("min_windows",), options={"min_windows": "bootstrap"},
+             metavars={"min_windows": "N"}, shown_defaults=False,
+             context="instead of --train or --model: greenloc serve's bootstrap (the "
+                     "oracles on, the first model fitted from them, the rest of the stream "
+                     "run), N = ")
 @_options_of(BootstrapRule, ("max_seconds",), options=_BOOTSTRAP_OPTIONS,
              context="with --bootstrap: ")
 def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | None,
         stream_dirs: tuple[Path, ...], out: Path, policy: str | None, no_progress: bool,
-        bootstrap_windows: int | None, bootstrap_seconds: float | None,
-        **options: Any) -> None:
+        bootstrap: int | None, bootstrap_seconds: float | None, **options: Any) -> None:
     """Run the adaptive localiser over a deployment's recordings.
 
     Localises each --stream recording window by window while the controller
@@ -510,8 +558,8 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
     from greenloc.live.config import live_config
     from greenloc.offline.run import run_command
 
-    rule = None if bootstrap_windows is None else BootstrapRule(
-        bootstrap_windows, MAX_SECONDS if bootstrap_seconds is None else bootstrap_seconds)
+    rule = None if bootstrap is None else build_config(BootstrapRule, None, {
+        "min_windows": bootstrap, "max_seconds": bootstrap_seconds})
     if bootstrap_seconds is not None and rule is None:
         raise GreenlocError("--bootstrap-seconds goes with --bootstrap N")
     if bool(train_dirs) + (model_dir is not None) + (rule is not None) != 1:
@@ -608,35 +656,13 @@ def sphere_audit(path: Path | None, window_seconds: float | None, min_windows: i
 # ----------------------------------------------------------------------------- live
 
 
-def _broker_options(fn: Any) -> Any:
-    fn = click.option("--ca-file", type=click.Path(path_type=Path), default=None,
-                      help="CA certificate(s) to check a mqtts:// broker with (default: the "
-                           "system's).")(fn)
-    fn = click.option("--insecure", is_flag=True,
-                      help="Connect without credentials (a broker taking anonymous "
-                           "clients).")(fn)
-    fn = click.option("--password-file", type=click.Path(path_type=Path), default=None,
-                      help="File whose first line is the password.")(fn)
-    fn = click.option("--username", default=None, help="Broker user name.")(fn)
-    fn = click.option("--broker", required=True, metavar="URL",
-                      help="mqtt://HOST:PORT, or mqtts://HOST:PORT for TLS.")(fn)
-    return fn
+_BROKER = tuple(BROKER_KEYS)
+"""The broker's options, the same keys in serve and replay."""
 
 
 @main.command()
-@click.option("--deployment", "deployment_file", type=click.Path(path_type=Path),
-              required=True, help="The deployment.toml (its [live] and [controller] tables).")
-@click.option("--model", "model_dir", type=click.Path(path_type=Path), default=None,
-              help="Folder holding the initial localiser state (localiser.npz); without "
-                   "it the service bootstraps its first model from the oracles.")
-@click.option("--state", "state_dir", type=click.Path(path_type=Path), required=True,
-              help="State folder: checkpoints, journal, plays.csv (resumed when it exists).")
-@click.option("--clock", type=click.Choice(["wall", "payload"]), default="wall",
-              show_default=True, help="Time from the arrival (wall) or from each payload's "
-                                      "timestamp field (payload, for replays).")
-@click.option("--device", "devices", multiple=True, metavar="ID",
-              help="Device id to localise (repeatable or comma-separated; fnmatch patterns, "
-                   "'*' for any); default: the [live] table's devices.")
+@_options_of(ServeOptions, ("deployment", "model", "state", "clock", "devices"),
+             options={"devices": "device"}, choices=("clock",))
 @_options_of(BootstrapRule, ("min_windows", "max_seconds"), options=_BOOTSTRAP_OPTIONS,
              context="without --model: ")
 @click.option("--forget", "forget_devices", multiple=True, metavar="DEVICE|PATTERN",
@@ -644,12 +670,9 @@ def _broker_options(fn: Any) -> Any:
                    "location, play, stats, presence) of the devices matched (repeatable, "
                    "fnmatch patterns) that the stopped --state folder does not serve, then "
                    "exit; the user must be able to read those topics.")
-@_broker_options
-def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock: str,
-          devices: tuple[str, ...], bootstrap_windows: int | None,
-          bootstrap_seconds: float | None, forget_devices: tuple[str, ...], broker: str,
-          username: str | None, password_file: Path | None, insecure: bool,
-          ca_file: Path | None) -> None:
+@_options_of(ServeOptions, _BROKER)
+def serve(bootstrap_windows: int | None, bootstrap_seconds: float | None,
+          forget_devices: tuple[str, ...], device: str | None, **given: Any) -> None:
     """Localise live on an MQTT broker (ESPresense RSS, Frigate events, PIR states).
 
     Publishes <base>/<device>/location every window (with Home Assistant
@@ -661,7 +684,6 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     docs/live.md.
     """
     from greenloc.hmm.kernel_cache import KernelCacheWarning
-    from greenloc.live import ServeOptions
     from greenloc.live import serve as run_service
     from greenloc.live.console import log_to_console
 
@@ -672,14 +694,16 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
         from greenloc.live.forget import forget
         from greenloc.live.mqtt import read_credentials
 
-        result = forget(deployment_file, state_dir, forget_devices, broker,
-                        read_credentials(username, password_file, insecure), ca_file,
+        state_dir = given["state"]
+        result = forget(given["deployment"], state_dir, forget_devices, given["broker"],
+                        read_credentials(given["username"], given["password_file"],
+                                         bool(given["insecure"])), given["ca_file"],
                         click.echo)
         click.echo(f"serve --forget: {len(result['removed'])} device(s) removed, "
                    f"{len(result['kept'])} kept (served by {state_dir})")
         return
 
-    if model_dir is not None and (bootstrap_windows, bootstrap_seconds) != (None, None):
+    if given["model"] is not None and (bootstrap_windows, bootstrap_seconds) != (None, None):
         raise GreenlocError("--bootstrap-windows and --bootstrap-seconds are for a service "
                             "without --model (it bootstraps its model)")
     try:
@@ -688,13 +712,9 @@ def serve(deployment_file: Path, model_dir: Path | None, state_dir: Path, clock:
     except GreenlocError as exc:  # the option, not the rule's field, named
         option = "--bootstrap-windows" if "min_windows" in str(exc) else "--bootstrap-seconds"
         raise GreenlocError(f"{option}: {exc}") from None
-
-    ids = tuple(d.strip() for item in devices for d in item.split(",") if d.strip())
-    options = ServeOptions(deployment=deployment_file, model=model_dir, broker=broker,
-                           state=state_dir,
-                           username=username, password_file=password_file, insecure=insecure,
-                           clock=clock, devices=ids, ca_file=ca_file,  # type: ignore[arg-type]
-                           bootstrap=rule, prepare=_kernel_cache_in)
+    options = dataclasses.replace(
+        build_config(ServeOptions, None, {**given, "devices": device}), bootstrap=rule,
+        prepare=_kernel_cache_in)
     log_to_console("greenloc serve", timestamps=True)
     summary = run_service(options)
     plays = ", ".join(f"{d}: {n}" for d, n in summary["devices"].items()) or "none"
@@ -717,27 +737,10 @@ def _kernel_cache_in(state: Path) -> str:
 
 
 @main.command()
-@click.option("--recording", "recording_dir", type=click.Path(path_type=Path), required=True,
-              help="A recording folder (rss.csv, oracles.csv, ...).")
-@click.option("--deployment", "deployment_file", type=click.Path(path_type=Path),
-              required=True, help="The recording's deployment.toml.")
-@click.option("--device", required=True, metavar="ID", help="The device id to send as.")
-@click.option("--speed", type=float, default=1.0, show_default=True,
-              help="Times real time (100: a minute in 0.6 s), in [0.001, 1e6].")
-@click.option("--no-sync", is_flag=True,
-              help="Do not wait for the service at each play's end (nor for it to be "
-                   "online).")
-@click.option("--sync-timeout", type=float, default=30.0, show_default=True,
-              help="Seconds to wait for the service (online, each play's record), in "
-                   "(0, 3600].")
-@click.option("--no-answer", is_flag=True,
-              help="Do not answer the switches' commands on their state topics (the real "
-                   "Frigate or plugs do).")
-@_broker_options
-def replay(recording_dir: Path, deployment_file: Path, device: str, speed: float,
-           no_sync: bool, sync_timeout: float, no_answer: bool, broker: str,
-           username: str | None, password_file: Path | None, insecure: bool,
-           ca_file: Path | None) -> None:
+@_options_of(ReplayOptions, ("recording", "deployment", "device", "speed", "sync",
+                             "sync_timeout", "answer"))
+@_options_of(ReplayOptions, _BROKER)
+def replay(**given: Any) -> None:
     """Publish a recording as ESPresense, Frigate and PIR messages with timestamps.
 
     Honours the switches' commands it receives (a camera that is off sends no
@@ -745,13 +748,9 @@ def replay(recording_dir: Path, deployment_file: Path, device: str, speed: float
     Into `greenloc serve --clock payload` it gives the decisions of a batch run
     over the recording, at any speed.
     """
-    from greenloc.live import ReplayOptions, replay_recording
+    from greenloc.live import replay_recording
     from greenloc.live.console import log_to_console
 
-    options = ReplayOptions(recording=recording_dir, deployment=deployment_file,
-                            broker=broker, device=device, speed=speed, username=username,
-                            password_file=password_file, insecure=insecure, ca_file=ca_file,
-                            sync=not no_sync, sync_timeout_s=sync_timeout,
-                            answer=not no_answer)
+    options = build_config(ReplayOptions, None, given)
     log_to_console("replay", timestamps=False)
     replay_recording(options)

@@ -171,7 +171,8 @@ def test_the_engine_bootstraps_then_gives_the_runs_results(
     assert {e["location"] for e in info["evidence"]} == set(synth.LOCATIONS)
     assert _bootstrap_doc(state)["done"] is True
     # a restart after the bootstrap serves from the state folder's model
-    assert model_of(ServeOptions(plain_home["deployment"], None, "mqtt://x", state)) == \
+    assert model_of(ServeOptions(deployment=plain_home["deployment"], broker="mqtt://x",
+                                 state=state)) == \
         state / MODEL_DIR
     with pytest.raises(GreenlocError, match="bootstrap is over"):
         _BootLoop(plain_home, state)
@@ -195,7 +196,8 @@ def test_a_crash_mid_bootstrap_resumes_it(plain_home: dict[str, Path],
     # a model folder the bootstrap wrote just before a crash, its checkpoint not yet
     # done: the bootstrap resumes (and fits it again)
     shutil.copytree(plain_home["model"], state / MODEL_DIR)
-    assert model_of(ServeOptions(plain_home["deployment"], None, "mqtt://x", state)) is None
+    assert model_of(ServeOptions(deployment=plain_home["deployment"], broker="mqtt://x",
+                                 state=state)) is None
     loop.engine = loop.make(state, (synth.DEVICE,))
     assert loop.engine.bootstrap is not None and loop.engine.bootstrap.evidence.plays == 5
     assert list(loop.engine.tracks) == [synth.DEVICE]

@@ -70,7 +70,7 @@ class _Loop:
 
     def run(self, events: list[Any]) -> dict[str, Any]:
         opts = rp.ReplayOptions(recording=Path("."), deployment=Path("."), broker="mqtt://x",
-                                device=synth.DEVICE, speed=float("inf"), sync_timeout_s=0.0)
+                                device=synth.DEVICE, speed=1e6, sync_timeout=1e-9)
         return rp._Player(self, parse_broker("mqtt://x"), self.cfg, synth.DEVICE,
                           self.cameras, self.shared, opts).run(
             events, self.play_windows, self.window_s)

@@ -64,33 +64,11 @@ from greenloc.live.mqtt import (
     password_file_warning,
     read_credentials,
 )
+from greenloc.live.options import ReplayOptions
 from greenloc.live.topics import Template
 
 _log = logging.getLogger(__name__)
 _TICK, _ORACLE, _RSS = 0, 1, 2
-SPEED_RANGE = (1e-3, 1e6)
-"""``--speed``'s bounds, times real time."""
-MAX_SYNC_TIMEOUT_S = 3600.0
-"""``--sync-timeout``'s bound: the longest a replay waits for the service at a time."""
-
-
-@dataclass(frozen=True)
-class ReplayOptions:
-    """What ``greenloc replay`` was asked for (see the command's help)."""
-
-    recording: Path
-    deployment: Path
-    broker: str
-    device: str
-    speed: float = 1.0
-    username: str | None = None
-    password_file: Path | None = None
-    insecure: bool = False
-    ca_file: Path | None = None
-    sync: bool = True
-    sync_timeout_s: float = 30.0
-    answer: bool = True
-    """Answer the switches' commands on their state topics (False: real devices do)."""
 
 
 @dataclass
@@ -245,14 +223,8 @@ def play_end(payload: bytes) -> float | None:
 
 
 def replay_recording(options: ReplayOptions) -> dict[str, Any]:
-    """Publish the recording; the counts of what was sent."""
-    lo, hi = SPEED_RANGE
-    if not lo <= options.speed <= hi:
-        raise GreenlocError(f"--speed must be in [{lo:g}, {hi:g}] times real time, got "
-                            f"{options.speed}")
-    if not 0.0 < options.sync_timeout_s <= MAX_SYNC_TIMEOUT_S:
-        raise GreenlocError(f"--sync-timeout must be in (0, {MAX_SYNC_TIMEOUT_S:g}] seconds, "
-                            f"got {options.sync_timeout_s}")
+    """Publish the recording; the counts of what was sent (``options``' speed and waits
+    are checked when they are built)."""
     device = check_device_pattern(options.device)
     if device != options.device or any(ch in device for ch in "*?["):
         raise GreenlocError(f"--device {options.device!r}: a replay plays one device; give "
@@ -364,12 +336,12 @@ class _Player:
         if not self.options.sync:
             return
         status = self.config.topic("status")
-        deadline = time.monotonic() + self.options.sync_timeout_s
+        deadline = time.monotonic() + self.options.sync_timeout
         with shared.lock:
             while not shared.online:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    wait = f"{self.options.sync_timeout_s:g} s"
+                    wait = f"{self.options.sync_timeout:g} s"
                     if shared.status is None:
                         raise GreenlocError(
                             f"no greenloc service online on {self.broker}: nothing came on "
@@ -421,13 +393,13 @@ class _Player:
     def _wait_play(self, end_s: float, n_play: int) -> float:
         """Wait for the service's record of the play ending at ``end_s``; seconds waited."""
         began = time.monotonic()
-        deadline = began + self.options.sync_timeout_s
+        deadline = began + self.options.sync_timeout
         with self.shared.lock:
             while not any(e >= end_s - 1e-6 for e in self.shared.play_ends):
                 left = deadline - time.monotonic()
                 if left <= 0:
                     _log.info(f"no record of play {n_play} (ending at {end_s}) after "
-                              f"{self.options.sync_timeout_s:g} s; going on")
+                              f"{self.options.sync_timeout:g} s; going on")
                     break
                 self.shared.lock.wait(min(left, 0.2))
         return time.monotonic() - began
@@ -476,7 +448,7 @@ class _Player:
                 self._publish(self.pir_template.fill(sensor=sensor),
                               binary_sensor.state(e.kind == "on", where, e.t), "pir")
         if self._last is not None:
-            self._last.wait_for_publish(timeout=self.options.sync_timeout_s)
+            self._last.wait_for_publish(timeout=self.options.sync_timeout)
         _log.info(f"{self.sent['rss']} RSS readings, {self.sent['camera']} camera "
                   f"events, {self.sent['pir']} PIR states, {plays} plays, "
                   f"{self.switches} camera switches")

@@ -26,7 +26,6 @@ import logging
 import os
 import signal
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
@@ -58,38 +57,12 @@ from greenloc.live.mqtt import (
     probe,
     read_credentials,
 )
+from greenloc.live.options import DEFAULT_RULE, ServeOptions
 from greenloc.live.publishers import Publish
 from greenloc.live.topics import DeviceFilter
 from greenloc.localiser import MODEL_INFO_FILE, AdaptiveLocaliser, load_model_folder
 from greenloc.localiser.bootstrap import BootstrapRule
 from greenloc.observations import symmetric_weak_table
-
-DEFAULT_RULE = BootstrapRule()
-"""The bootstrap's rule when none is given (its defaults)."""
-
-
-@dataclass(frozen=True)
-class ServeOptions:
-    """What ``greenloc serve`` was asked for (see the command's help)."""
-
-    deployment: Path
-    model: Path | None
-    """None: bootstrap the first model (or the state folder's, once bootstrapped)."""
-    broker: str
-    state: Path
-    username: str | None = None
-    password_file: Path | None = None
-    insecure: bool = False
-    clock: Clock = "wall"
-    devices: tuple[str, ...] = ()
-    ca_file: Path | None = None
-    bootstrap: BootstrapRule = DEFAULT_RULE
-    """When a bootstrap (no ``model``) ends."""
-    prepare: Callable[[Path], str] | None = None
-    """Called with the state folder once the broker has answered, before the engine is
-    built (and compiles); the line it returns is logged. The command line points numba's
-    cache into the state folder with it."""
-
 
 _log = logging.getLogger(__name__)
 
