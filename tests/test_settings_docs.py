@@ -18,9 +18,10 @@ from greenloc.experiments.config import SimulationConfig, ValidationConfig
 from greenloc.home.deployment import Timing
 from greenloc.home.entries import ENTRY_DEFAULTS, AccessPointEntry, LocationEntry, OracleEntry
 from greenloc.live.config import LiveConfig
+from greenloc.live.options import DEFAULT_RULE, ReplayOptions, ServeOptions
 from greenloc.reestimate import PaperUpdate
 from greenloc.reestimate.adaptive_settings import AdaptiveSettings
-from greenloc.settings import markdown_table, replace_block
+from greenloc.settings import default_text, flat_keys, flat_values, markdown_table, replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
 _OLD_NAMES = {new: f"; `{old}` is read as its old name" for old, new in KEY_ALIASES.items()}
@@ -32,6 +33,22 @@ _SIMULATION_NOTES = {
     "hear_prior": " (with `missing = \"hear\"`)",
 }
 """What the simulation's table says beside a key's own doc."""
+_OPTION_NOTES = {
+    "sync": " (`--no-sync` turns it off)",
+    "answer": " (`--no-answer` turns it off)",
+    "devices": " (`--device`)",
+    "min_windows": " (`--bootstrap-windows`; the bootstrap's rule, without `--model`)",
+    "max_seconds": " (`--bootstrap-seconds`; the bootstrap's rule, without `--model`)",
+}
+"""The options of serve and replay named otherwise than their keys."""
+
+
+def _options_table(cls: type) -> str:
+    """The table of a command's options (an optional key off by default: none)."""
+    defaults = {name: "none" for name, key in flat_keys(cls).items() if key.optional}
+    defaults.update({k: default_text(v) for k, v in flat_values(DEFAULT_RULE).items()})
+    return markdown_table(cls, notes=_OPTION_NOTES, defaults=defaults)
+
 _ADAPTIVE_NOTES = {
     "play_mass_cap": " (100 before issue 23: section 13)",
     "hear_room_prior": " (section 11)",
@@ -59,6 +76,8 @@ TABLES: dict[tuple[str, str], Callable[[], str]] = {
         lambda: markdown_table(SimulationConfig, notes=_SIMULATION_NOTES),
     ("docs/run.md", "controller"): lambda: markdown_table(ControllerTable, notes=_OLD_NAMES),
     ("docs/live.md", "live"): lambda: markdown_table(LiveConfig),
+    ("docs/live.md", "serve"): lambda: _options_table(ServeOptions),
+    ("docs/live.md", "replay"): lambda: _options_table(ReplayOptions),
     ("docs/adaptation.md", "adaptive"): lambda: markdown_table(
         AdaptiveSettings, notes=_ADAPTIVE_NOTES, defaults={"offset_prior": "none (off)"}),
     ("docs/reestimation.md", "paper"): lambda: markdown_table(PaperUpdate, notes=_PAPER_NOTES),
