@@ -149,7 +149,7 @@ def main() -> int:
     parser.add_argument("--warmup", type=float, default=5.0,
                         help="Seconds left out of the latencies at the start.")
     parser.add_argument("--play-seconds", type=float, default=10.0)
-    parser.add_argument("--lag", type=int, default=LiveConfig().lag_windows,
+    parser.add_argument("--lag", type=int, default=LiveConfig().presence.lag_windows,
                         help="[live] lag_windows (default: the service's); the latency is "
                              "timed from the end of the window that makes an estimate due")
     parser.add_argument("--processes", type=int, default=1,

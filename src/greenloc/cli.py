@@ -572,7 +572,7 @@ def run(deployment_file: Path, train_dirs: tuple[Path, ...], model_dir: Path | N
                                                               model_dir)])],
                        [("deployment's folder", _folder_of(deployment_file))])
     # [live] checked as serve checks it; its excluded cameras stay on, as in serve
-    excluded = live_config(read_deployment(deployment_file), deployment_file).exclude
+    excluded = live_config(read_deployment(deployment_file), deployment_file).safety.exclude
     start = time.perf_counter()
     result = run_command(deployment_file, stream_dirs, out, train_dirs=train_dirs,
                          model_dir=model_dir, policy=policy, bootstrap=rule,

@@ -178,10 +178,11 @@ def test_live_table_is_checked() -> None:
                           ({"camera_zones": ["x"]}, "camera_zones")):
         with pytest.raises(GreenlocError, match=message):
             live_config(replace(dep, live=live))
-    assert live_config(replace(dep, live={})).door_hold_seconds == 10.0
+    assert live_config(replace(dep, live={})).readings.door_hold_seconds == 10.0
     cfg = live_config(replace(dep, live={"away_seconds": 12, "forget_seconds": 60,
                                          "silence_warning_seconds": 5}))
-    assert (cfg.away_seconds, cfg.forget_seconds, cfg.silence_warning_seconds) == (12, 60, 5)
+    assert (cfg.presence.away_seconds, cfg.presence.forget_seconds,
+            cfg.readings.silence_warning_seconds) == (12, 60, 5)
     for oracle, message in ((Oracle("door:x", "weak", ("hall", "kitchen"), sensor="door"),
                              "covers 2 locations"),
                             (Oracle("door:y", "hard", ("hall",), sensor="door"),

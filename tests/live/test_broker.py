@@ -86,7 +86,7 @@ def test_replay_into_serve_gives_the_batch_decisions(speed: str, home: dict[str,
     # the location: JSON at every window, retained; Home Assistant discovery; status
     topic = f"greenloc/{synth.DEVICE}/location"
     locations = [json.loads(p) for p in observer.messages[topic]]
-    assert len(locations) == N_PLAYS * 30 - LiveConfig().lag_windows  # the last ones owed
+    assert len(locations) == N_PLAYS * 30 - LiveConfig().presence.lag_windows  # the last ones owed
     assert set(locations[0]) >= {"time", "location", "probability", "mode"}
     assert {m["location"] for m in locations} <= set(synth.LOCATIONS)
     late = observe(broker)  # a client that comes later gets the retained state

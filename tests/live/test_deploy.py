@@ -146,7 +146,7 @@ def test_the_unit_is_hardened_and_runs_serve_as_documented() -> None:
     serve = main.get_command(context, "serve")
     assert serve is not None
     options = serve.make_context("serve", args[1:], parent=context).params
-    assert Path(options["state_dir"]) == Path("/var/lib") / unit["StateDirectory"][0]
+    assert Path(options["state"]) == Path("/var/lib") / unit["StateDirectory"][0]
     (credential,) = unit["LoadCredential"]
     name = credential.split(":", 1)[0]
     assert str(options["password_file"]) == f"${{CREDENTIALS_DIRECTORY}}/{name}"

@@ -97,7 +97,7 @@ def test_engine_gives_the_batch_decisions(home: dict[str, Path], batch: list[dic
     windows = _windows(tmp_path / "state")
     assert len(windows) == len(batch) * loop.play_windows
     assert set(windows["location"]) <= set(synth.LOCATIONS)
-    lag = loop.cfg.lag_windows  # the last play's last windows are owed at the end
+    lag = loop.cfg.presence.lag_windows  # the last play's last windows are owed at the end
     assert sum(t.endswith("/location") for t, _ in loop.published) == len(windows) - lag
     stats = loop.engine.stats.summary()
     assert set(stats["accepted"]) == {"rss", "camera", "pir", "clock"}

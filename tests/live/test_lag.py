@@ -103,7 +103,7 @@ def test_a_correction_is_published_from_the_window_it_arrives_in(
 
 def test_lag_windows_is_range_checked(home: dict[str, Path], tmp_path: Path) -> None:
     dep = read_deployment(home["deployment"])
-    assert live_config(dep).lag_windows == 5
+    assert live_config(dep).presence.lag_windows == 5
     for value in (-1, 2.5, "3", 601):
         bad = with_live(home, tmp_path, lag_windows=value)
         with pytest.raises(GreenlocError, match="lag_windows"):

@@ -327,21 +327,22 @@ def test_a_silent_device_goes_away_then_is_removed() -> None:
 
 def test_a_stray_reading_creates_no_entity() -> None:
     cfg = live_config(synth.deployment())
-    assert (cfg.announce_nodes, cfg.announce_readings, cfg.announce_seconds) == (2, 3, 5.0)
+    assert (cfg.presence.announce_nodes, cfg.presence.announce_readings,
+            cfg.presence.announce_seconds) == (2, 3, 5.0)
     sent = _Sent()
     presence = _presence(cfg, sent)
     presence.hear("stray", 0, 0.0)
     assert presence.update("stray", 1.0)  # home (its track asks), but not shown
     presence.hear("stray", 0, 2.0)  # the same access point again: two readings, one AP
     presence.hear("stray", 1, 10.0)  # another one, but 8 s after the last
-    for t in (3.0, 11.0, 40.0, cfg.forget_seconds + 20.0):
+    for t in (3.0, 11.0, 40.0, cfg.presence.forget_seconds + 20.0):
         presence.update("stray", t)
     assert not sent and not presence.shown("stray")
     assert presence.present(["stray"]) == []
     # a device of the state folder is removed when gone even if this run never showed it
     presence.known.add("old")
     presence.update("old", 0.0)
-    presence.update("old", cfg.forget_seconds)
+    presence.update("old", cfg.presence.forget_seconds)
     assert len(_configs(sent)) == 6 and "greenloc/old/presence" in {t for t, *_ in sent}
 
 

@@ -20,7 +20,7 @@ from greenloc.live.adapters import IGNORED, REASONS, Inbox
 from greenloc.live.config import NUMBER_RANGES, LiveConfig, live_config
 from greenloc.live.messages import Reject
 from greenloc.live.topics import DeviceFilter
-from greenloc.settings import flat_keys
+from greenloc.settings import flat_keys, flat_values
 from tests.live import synth
 from tests.live.conftest import free_port
 
@@ -44,8 +44,8 @@ def test_every_live_number_has_a_range_holding_its_default() -> None:
     assert sorted(numeric) == NUMBERS
     for key in NUMBERS:
         lo, hi = NUMBER_RANGES[key]
-        assert lo <= getattr(LiveConfig(), key) <= hi, key
-        assert getattr(_config(key, lo), key) == lo
+        assert lo <= flat_values(LiveConfig())[key] <= hi, key
+        assert flat_values(_config(key, lo))[key] == lo
 
 
 @pytest.mark.parametrize("key", NUMBERS)
@@ -72,7 +72,7 @@ def test_a_live_seconds_key_is_taken_exactly_when_in_its_range(key: str, value: 
         except GreenlocError as exc:  # a rule between two keys, not the range
             assert "at least" in str(exc)
         else:
-            assert getattr(config, key) == value
+            assert flat_values(config)[key] == value
     else:
         with pytest.raises(GreenlocError, match=f"{key} must be a number in"):
             _config(key, value)

@@ -217,7 +217,7 @@ def test_a_silence_is_warned_of_once(home: dict[str, Path], tmp_path: Path) -> N
     inbox = Inbox(setup.config, setup.deployment, "wall", DeviceFilter((synth.DEVICE,)))
     lines = live_log()
     engine = setup.engine(tmp_path / "state", inbox, lambda *_a, **_k: None)
-    limit = setup.config.silence_warning_seconds
+    limit = setup.config.readings.silence_warning_seconds
     t0 = engine._started_s
     rss = f"espresense/devices/{synth.DEVICE}/kitchen-node"
     engine.handle(rss, b'{"rssi": -60}', False, t0 + limit - 1)

@@ -111,7 +111,7 @@ class Switch:
 
 
 def _safe(config: LiveConfig, oracles: list[str]) -> str:
-    states = {config.safe_state.get(o, "on") for o in oracles}
+    states = {config.safety.safe_state.get(o, "on") for o in oracles}
     return next((s for s in SAFE_STATES if s in states), "on")
 
 
@@ -132,8 +132,8 @@ def _writes(config: LiveConfig) -> list[tuple[str, str]]:
     return [(config.topic("status"), f"the service's status topic ({config.topic('status')})"),
             *((config.topic("+", leaf), f"the service's {leaf} topic of a device "
                f"({config.topic('<device>', leaf)})") for leaf in SERVICE_WRITES),
-            (f"{config.discovery_prefix}/#", "Home Assistant's discovery topics "
-             f"({config.discovery_prefix}/#)")]
+            (f"{config.topics.discovery_prefix}/#", "Home Assistant's discovery topics "
+             f"({config.topics.discovery_prefix}/#)")]
 
 
 def service_topics(config: LiveConfig, deployment: Deployment) -> list[tuple[str, str]]:
@@ -211,12 +211,13 @@ def build_switches(config: LiveConfig, deployment: Deployment,
                 f"{where}: the oracles of Frigate camera {camera!r} "
                 f"({', '.join(names)}) name different actuators; one camera is switched one "
                 "way: give them the same actuator")
-        if set(names) & set(config.exclude):
+        if set(names) & set(config.safety.exclude):
             continue
         actuator = kinds.pop()
         if actuator.type in _FRIGATE_KEYS:
             keys = _FRIGATE_KEYS[actuator.type]
-            command, state = (Template(getattr(config, k)).fill(camera=camera) for k in keys)
+            command, state = (Template(getattr(config.topics, k)).fill(camera=camera)
+                              for k in keys)
             out[camera] = Switch(camera, actuator.type, command, "ON", "OFF", state, "ON",
                                  "OFF", "", tuple(names), _safe(config, names))
             for topic, role, key in ((command, "command", keys[0]), (state, "state", keys[1])):
@@ -224,7 +225,7 @@ def build_switches(config: LiveConfig, deployment: Deployment,
                              f"actuator {actuator.type!r}, [live] {key})"))
     plugs: dict[str, list[str]] = {}
     for o in deployment.oracles:
-        if actuator_of[o.name].type == "switch" and o.name not in config.exclude:
+        if actuator_of[o.name].type == "switch" and o.name not in config.safety.exclude:
             plugs.setdefault(actuator_of[o.name].command_topic, []).append(o.name)
     for topic, names in plugs.items():
         described = {actuator_of[n] for n in names}
@@ -274,8 +275,8 @@ class Switchboard:
         self.publish = publish
         self.log = log
         self.stats = stats
-        self.confirm_s = config.confirm_seconds
-        self.tries = config.confirm_tries
+        self.confirm_s = config.commands.confirm_seconds
+        self.tries = config.commands.confirm_tries
         self._asked: dict[str, bool] = {}
         """Switch -> the state last commanded (a switch already asked for a state is not
         asked again, but after a reconnection)."""

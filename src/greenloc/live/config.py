@@ -541,9 +541,9 @@ class LiveConfig:
 
     Its keys, one flat ``[live]`` table, are those of its parts by concern
     (:class:`LiveTopics`, :class:`LiveNames`, :class:`LiveReadings`, :class:`LiveSafety`,
-    :class:`LivePresence`, :class:`LiveCommands`), each read as an attribute of the
-    config too (``config.rss_topic`` is ``config.topics.rss_topic``); built in Python
-    from the same flat keys (``LiveConfig(lag_windows=0)``).
+    :class:`LivePresence`, :class:`LiveCommands`), each read from its part
+    (``config.topics.rss_topic``); built in Python from the same flat keys
+    (``LiveConfig(lag_windows=0)``).
     """
 
     topics: Annotated[LiveTopics, Composed()] = LiveTopics()
@@ -553,22 +553,11 @@ class LiveConfig:
     presence: Annotated[LivePresence, Composed()] = LivePresence()
     commands: Annotated[LiveCommands, Composed()] = LiveCommands()
 
-    def __getattr__(self, name: str) -> Any:
-        """A key of one of the parts, by its name."""
-        part = _PART_OF.get(name)
-        if part is None:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        return getattr(getattr(self, part), name)
-
     def topic(self, *parts: str) -> str:
         """``<base_topic>/<part>/...``."""
         return "/".join((self.topics.base_topic, *parts))
 
 
-_PART_OF: dict[str, str] = {
-    key: name for name, info in LiveConfig.__pydantic_fields__.items()  # type: ignore[attr-defined]
-    for key in flat_keys(info.annotation)}
-"""The part of :class:`LiveConfig` that holds each key."""
 
 
 NUMBER_RANGES: dict[str, tuple[float, float]] = {
@@ -603,10 +592,11 @@ def live_config(deployment: Deployment, source: str | os.PathLike[str] | None = 
     config = replace(config, names=replace(
         names, devices=tuple(check_device_pattern(d) for d in names.devices)))
     _check_maps(config, deployment, where)
-    if config.forget_seconds < config.away_seconds:
-        raise GreenlocError(f"{where}: forget_seconds ({config.forget_seconds:g}) must be at "
-                            f"least away_seconds ({config.away_seconds:g})")
-    zoned = set(zone_oracles(config)) & set(config.camera_sensor.values())
+    if config.presence.forget_seconds < config.presence.away_seconds:
+        presence = config.presence
+        raise GreenlocError(f"{where}: forget_seconds ({presence.forget_seconds:g}) must be at "
+                            f"least away_seconds ({presence.away_seconds:g})")
+    zoned = set(zone_oracles(config)) & set(config.names.camera_sensor.values())
     if zoned:
         raise GreenlocError(f"{where}: {', '.join(sorted(zoned))} is both a camera "
                             "(camera_sensor) and a camera's zone (camera_zones); name it once")
@@ -619,22 +609,22 @@ def _check_maps(config: LiveConfig, deployment: Deployment, where: str) -> None:
     """Every name map's values name oracles (or access points) of the deployment, and no
     hard oracle is two cameras' zone."""
     pir, cameras = oracle_names(deployment, PIR), oracle_names(deployment, CAMERA)
-    maps = [("node_ap", config.node_ap, deployment.ap_names, "an access point"),
-            ("camera_sensor", config.camera_sensor, cameras, "a hard oracle (camera)"),
-            ("pir_sensor", config.pir_sensor, pir, "a weak oracle of sensor 'pir'"),
-            ("door_sensor", config.door_sensor, oracle_names(deployment, DOOR),
+    maps = [("node_ap", config.names.node_ap, deployment.ap_names, "an access point"),
+            ("camera_sensor", config.names.camera_sensor, cameras, "a hard oracle (camera)"),
+            ("pir_sensor", config.names.pir_sensor, pir, "a weak oracle of sensor 'pir'"),
+            ("door_sensor", config.names.door_sensor, oracle_names(deployment, DOOR),
              "a weak oracle of sensor 'door'"),
-            ("occupancy_sensor", config.occupancy_sensor, pir,
+            ("occupancy_sensor", config.names.occupancy_sensor, pir,
              "a weak oracle of sensor 'pir'")]
     maps += [(f"camera_zones.{camera}", zones, cameras, "a hard oracle (camera)")
-             for camera, zones in config.camera_zones.items()]
+             for camera, zones in config.names.camera_zones.items()]
     for key, mapping, known, what in maps:
         for name, target in mapping.items():
             if target not in known:
                 raise GreenlocError(f"{where}: {key}: {name!r} maps to {target!r}, which is "
                                     f"not {what} of the deployment "
                                     f"({', '.join(known) or 'none'})")
-    targets = [o for zones in config.camera_zones.values() for o in zones.values()]
+    targets = [o for zones in config.names.camera_zones.values() for o in zones.values()]
     twice = sorted({t for t in targets if targets.count(t) > 1})
     if twice:
         raise GreenlocError(f"{where}: camera_zones: {', '.join(twice)} named for more "
@@ -690,12 +680,12 @@ def _identity_plus(mapping: dict[str, str], names: tuple[str, ...]) -> dict[str,
 
 def node_names(config: LiveConfig, deployment: Deployment) -> dict[str, str]:
     """Node name -> access point name (the map, plus identity for the others)."""
-    return _identity_plus(config.node_ap, deployment.ap_names)
+    return _identity_plus(config.names.node_ap, deployment.ap_names)
 
 
 def zone_oracles(config: LiveConfig) -> dict[str, tuple[str, str]]:
     """Hard oracle -> (Frigate camera, zone) of the oracles that are a camera's zone."""
-    return {o: (camera, zone) for camera, zones in config.camera_zones.items()
+    return {o: (camera, zone) for camera, zones in config.names.camera_zones.items()
             for zone, o in zones.items()}
 
 
@@ -703,7 +693,7 @@ def camera_names(config: LiveConfig, deployment: Deployment) -> dict[str, str]:
     """Frigate camera name -> hard oracle name (the camera's own; a camera's zones are
     oracles of their own, :func:`zone_oracles`)."""
     zoned = zone_oracles(config)
-    return _identity_plus(config.camera_sensor,
+    return _identity_plus(config.names.camera_sensor,
                           tuple(o for o in oracle_names(deployment, CAMERA) if o not in zoned))
 
 
@@ -719,9 +709,9 @@ def camera_oracles(config: LiveConfig, deployment: Deployment) -> dict[str, list
 
 def pir_names(config: LiveConfig, deployment: Deployment) -> dict[str, str]:
     """PIR name -> weak oracle name (the oracles of sensor ``pir``)."""
-    return _identity_plus(config.pir_sensor, oracle_names(deployment, PIR))
+    return _identity_plus(config.names.pir_sensor, oracle_names(deployment, PIR))
 
 
 def door_names(config: LiveConfig, deployment: Deployment) -> dict[str, str]:
     """Door contact name -> weak oracle name (the oracles of sensor ``door``)."""
-    return _identity_plus(config.door_sensor, oracle_names(deployment, DOOR))
+    return _identity_plus(config.names.door_sensor, oracle_names(deployment, DOOR))

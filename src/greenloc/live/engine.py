@@ -98,8 +98,8 @@ class Engine:
                                        bootstrap)
         self.outputs.tracking = self.tracking
         self.intake = Intake(inbox, self.tracking, self.journal, self.switches, self.presence,
-                             self.stats, gaps, config.max_devices)
-        self._silence_s = config.silence_warning_seconds
+                             self.stats, gaps, config.names.max_devices)
+        self._silence_s = config.readings.silence_warning_seconds
         self._started_s = time.time()
         self._silent: set[str] = set()
         doc = self.state.open_service(deployment)
@@ -111,7 +111,7 @@ class Engine:
         if self.bootstrap is not None:
             resumed += self.bootstrap.resume_tracks(deployment.timing.play_windows,
                                                     len(deployment.ap_names))
-        self.tracking.lag_windows = config.lag_windows
+        self.tracking.lag_windows = config.presence.lag_windows
         self.tracking.resume(doc["origin_s"], resumed)
         self._replay_journal()
         self.presence.known.update(self.tracks)  # an earlier run may have announced them
@@ -124,7 +124,7 @@ class Engine:
         """The tracking core: from the model, or the bootstrap's while there is none."""
         switched = {o for s in self.switches.switches for o in s.oracles}
         always_on = frozenset(o.name for o in deployment.oracles if o.name not in switched)
-        limits = (config.max_clock_jump_seconds, self.outputs, always_on)
+        limits = (config.readings.max_clock_jump_seconds, self.outputs, always_on)
         if initial is not None:
             if bootstrap_in_progress(self.state.root):
                 raise GreenlocError(f"{self.state.root}: a bootstrap is in progress there; "

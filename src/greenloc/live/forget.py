@@ -44,14 +44,14 @@ LEAVES = ("location", "play", "stats", "presence")
 
 def subscriptions(config: LiveConfig) -> list[str]:
     """The topic filters that bring every retained topic of greenloc's."""
-    prefix, base = config.discovery_prefix, config.base_topic
+    prefix, base = config.topics.discovery_prefix, config.topics.base_topic
     return [f"{prefix}/+/+/config", f"{prefix}/+/+/+/config",
             *(f"{base}/+/{leaf}" for leaf in LEAVES)]
 
 
 def device_of(config: LiveConfig, topic: str, payload: bytes) -> str | None:
     """The device whose retained message ``topic`` holds (None: not greenloc's)."""
-    base = config.base_topic.split("/")
+    base = config.topics.base_topic.split("/")
     parts = topic.split("/")
     if len(parts) == len(base) + 2 and parts[:len(base)] == base and parts[-1] in LEAVES:
         return parts[len(base)]

@@ -83,7 +83,7 @@ class Outputs:
         self.bootstrap: Bootstrap | None = None
         self.replaying = False
         """The journal is being replayed: every output off but the logs and checkpoints."""
-        self._safe_when_away = config.safe_when_away
+        self._safe_when_away = config.safety.safe_when_away
 
     def grid_started(self, origin_s: float) -> None:
         """Record the play grid."""

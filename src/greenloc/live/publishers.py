@@ -171,10 +171,10 @@ class Discovery:
         self.model = deployment.name
         self.locations = list(deployment.locations)
         self.publish = publish
-        self.expire_after = max(1, math.ceil(config.away_seconds))
+        self.expire_after = max(1, math.ceil(config.presence.away_seconds))
         self.home = ha_key(deployment.name)
-        self.topic = Template(f"{config.discovery_prefix}/{{component}}/greenloc_{self.home}/"
-                              "{object_id}/config")
+        prefix = config.topics.discovery_prefix
+        self.topic = Template(f"{prefix}/{{component}}/greenloc_{self.home}/{{object_id}}/config")
         self.origin = origin()
         self.bootstrap = False
         """Whether the bootstrap's progress is announced (the engine sets it)."""
@@ -282,11 +282,11 @@ class Presence:
     def __init__(self, config: LiveConfig, discovery: Discovery, estimates: Estimates,
                  publish: Publish, n_aps: int) -> None:
         self.config = config
-        self.away_s = config.away_seconds
-        self.forget_s = config.forget_seconds
-        self.announce_aps = max(1, min(config.announce_nodes, n_aps))
-        self.announce_readings = config.announce_readings
-        self.announce_s = config.announce_seconds
+        self.away_s = config.presence.away_seconds
+        self.forget_s = config.presence.forget_seconds
+        self.announce_aps = max(1, min(config.presence.announce_nodes, n_aps))
+        self.announce_readings = config.presence.announce_readings
+        self.announce_s = config.presence.announce_seconds
         self.discovery = discovery
         self.estimates = estimates
         self.publish = publish

@@ -120,7 +120,7 @@ def _events(deployment: Deployment, config: LiveConfig, recording: Path, device:
         o: (cam, None) for cam, o in camera_names(config, deployment).items()}
     oracle_camera.update(zone_oracles(config))
     oracle_pir = {o: pir for pir, o in pir_names(config, deployment).items()}
-    oracle_occupancy = {o: name for name, o in config.occupancy_sensor.items()}
+    oracle_occupancy = {o: name for name, o in config.names.occupancy_sensor.items()}
     oracle_door = {o: door for door, o in door_names(config, deployment).items()}
     events = [_Event(float(t), _TICK, "tick", None)
               for t in (win.t0_s + w * np.arange(win.n + 1)).tolist()]
@@ -301,10 +301,10 @@ class _Player:
         self.applied = {c: True for c in cameras}
         self.sent: dict[str, int] = {"rss": 0, "camera": 0, "pir": 0, "door": 0, "tick": 0}
         self.switches = 0
-        self.rss_template = Template(config.rss_topic)
-        self.pir_template = Template(config.pir_topic)
-        self.door_template = Template(config.door_topic)
-        self.occupancy_template = Template(config.occupancy_topic)
+        self.rss_template = Template(config.topics.rss_topic)
+        self.pir_template = Template(config.topics.pir_topic)
+        self.door_template = Template(config.topics.door_topic)
+        self.occupancy_template = Template(config.topics.occupancy_topic)
         self._last: Any = None
         self._events = 0
         self._seq: dict[str, int] = {}
@@ -368,11 +368,11 @@ class _Player:
             iv.event_id = f"{iv.sent_start:.6f}-{camera}-{self._events}"
         start = iv.sent_start
         assert start is not None  # an end follows the new event it ends
-        doc = frigate.event(kind, iv.event_id, camera, self.config.camera_label, start,
+        doc = frigate.event(kind, iv.event_id, camera, self.config.topics.camera_label, start,
                             end_s, t, iv.zone)
         if kind == "end":
             iv.sent_start = None
-        self._publish(self.config.camera_topic, doc, "camera")
+        self._publish(self.config.topics.camera_topic, doc, "camera")
 
     def _switch_cameras(self, t: float) -> None:
         """Apply the detect commands received so far at replay time ``t``."""
@@ -415,7 +415,7 @@ class _Player:
                 time.sleep(ahead)
             self._switch_cameras(e.t)
             if e.kind == "tick":
-                self._publish(self.config.clock_topic, replay_clock.tick(e.t), "tick")
+                self._publish(self.config.topics.clock_topic, replay_clock.tick(e.t), "tick")
                 ticks += 1
                 if ticks > 1 and (ticks - 1) % play_windows == 0:
                     plays += 1

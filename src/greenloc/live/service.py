@@ -118,8 +118,8 @@ def read_setup(deployment_file: str | Path, model_dir: str | Path | None,
     build_switches(config, deployment, f"{deployment_file}: [[oracles]]")  # checked first
     settings = read_settings(deployment.controller, deployment.method,
                              f"{deployment_file}: [controller]")
-    pir_table = None if config.pir_hit_prob is None else \
-        symmetric_weak_table(deployment.n_locations, config.pir_hit_prob)
+    pir_table = None if config.readings.pir_hit_prob is None else \
+        symmetric_weak_table(deployment.n_locations, config.readings.pir_hit_prob)
     if model_dir is None:
         return Setup(deployment, config, settings, None, pir_table, bootstrap)
     model = start_from(load_model_folder(model_dir, locations=deployment.locations,
@@ -163,10 +163,11 @@ def serve(options: ServeOptions) -> dict[str, Any]:
     config = setup.config
     broker = parse_broker(options.broker)
     credentials = read_credentials(options.username, options.password_file, options.insecure)
-    patterns = tuple(check_device_pattern(d) for d in options.devices) or config.devices
-    if len(set(patterns)) > config.max_devices:
+    patterns = tuple(check_device_pattern(d) for d in options.devices) or config.names.devices
+    most = config.names.max_devices
+    if len(set(patterns)) > most:
         raise GreenlocError(f"{len(set(patterns))} devices named (--device, or [live] "
-                            f"devices), more than [live] max_devices ({config.max_devices}); "
+                            f"devices), more than [live] max_devices ({most}); "
                             "name fewer, or use a pattern")
     inbox = Inbox(config, setup.deployment, options.clock, DeviceFilter(patterns))
     StateDir.check_resumable(options.state, setup.deployment)
@@ -214,7 +215,7 @@ def serve(options: ServeOptions) -> dict[str, Any]:
         link.start()
         gc.collect()
         gc.freeze()  # the libraries' objects out of the collector's way: no long pauses
-        _run(engine, link, options.clock, config.stats_seconds, stopping)
+        _run(engine, link, options.clock, config.readings.stats_seconds, stopping)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -108,7 +108,7 @@ class Inbox:
                                    frigate.FrigateEvents(config, deployment, clock)]
         if oracle_names(deployment, PIR):
             adapters.append(binary_sensor.BinarySensors(config, deployment, clock))
-        if config.occupancy_sensor:
+        if config.names.occupancy_sensor:
             adapters.append(zigbee_occupancy.ZigbeeOccupancy(config, deployment, clock))
         if oracle_names(deployment, DOOR):
             adapters.append(zigbee_contact.ZigbeeContacts(config, deployment, clock))

@@ -55,7 +55,7 @@ class BinarySensors(NamedSensors):
     kind = KIND
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock) -> None:
-        super().__init__(config.pir_topic, pir_names(config, deployment), deployment, clock,
+        super().__init__(config.topics.pir_topic, pir_names(config, deployment), deployment, clock,
                          "PIR")
 
     def subscriptions(self) -> list[str]:

@@ -54,7 +54,7 @@ class EspresenseRss:
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock,
                  devices: DeviceFilter) -> None:
-        self.topic = Template(config.rss_topic)
+        self.topic = Template(config.topics.rss_topic)
         self.clock: Clock = clock
         self.devices = devices
         self._ap = {node: deployment.ap_names.index(ap)

@@ -74,13 +74,13 @@ class FrigateEvents:
     kind = KIND
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock) -> None:
-        self.topic = Template(config.camera_topic)
+        self.topic = Template(config.topics.camera_topic)
         self.clock: Clock = clock
-        self.label = config.camera_label
+        self.label = config.topics.camera_label
         index = {o.name: k for k, o in enumerate(deployment.oracles)}
         self._oracle = {cam: index[o] for cam, o in camera_names(config, deployment).items()}
         self._zones = {cam: {zone: index[o] for zone, o in zones.items()}
-                       for cam, zones in config.camera_zones.items()}
+                       for cam, zones in config.names.camera_zones.items()}
 
     def subscriptions(self) -> list[str]:
         """The events topic."""

@@ -32,7 +32,7 @@ class ReplayClock:
     kind = KIND
 
     def __init__(self, config: LiveConfig) -> None:
-        self.topic = Template(config.clock_topic)
+        self.topic = Template(config.topics.clock_topic)
 
     def subscriptions(self) -> list[str]:
         """The clock's topic."""

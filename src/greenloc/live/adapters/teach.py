@@ -90,12 +90,12 @@ class Teach:
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock,
                  devices: DeviceFilter) -> None:
-        self.topic = Template(f"{config.base_topic}/{{device}}/teach")
+        self.topic = Template(f"{config.topics.base_topic}/{{device}}/teach")
         self.clock: Clock = clock
         self.devices = devices
         self.locations = deployment.locations
-        self.span_s = config.teach_seconds
-        self.per_minute = config.teach_per_minute
+        self.span_s = config.presence.teach_seconds
+        self.per_minute = config.presence.teach_per_minute
         self._recent: dict[str, deque[float]] = {}
 
     def subscriptions(self) -> list[str]:

@@ -52,9 +52,9 @@ class ZigbeeContacts(NamedSensors):
     kind = KIND
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock) -> None:
-        super().__init__(config.door_topic, door_names(config, deployment), deployment,
+        super().__init__(config.topics.door_topic, door_names(config, deployment), deployment,
                          clock, "door")
-        self.hold_s = config.door_hold_seconds
+        self.hold_s = config.readings.door_hold_seconds
 
     def parse(self, slots: dict[str, str], payload: bytes, now_s: float) -> WeakState:
         """The door's state (``on``: open), or :class:`Reject`."""

@@ -53,8 +53,8 @@ class ZigbeeOccupancy(NamedSensors):
     kind = KIND
 
     def __init__(self, config: LiveConfig, deployment: Deployment, clock: Clock) -> None:
-        super().__init__(config.occupancy_topic, config.occupancy_sensor, deployment, clock,
-                         "motion sensor")
+        super().__init__(config.topics.occupancy_topic, config.names.occupancy_sensor,
+                         deployment, clock, "motion sensor")
 
     def parse(self, slots: dict[str, str], payload: bytes, now_s: float) -> WeakState:
         """The sensor's state, or :class:`Reject`."""
