@@ -226,21 +226,19 @@ def test_update_methods_are_built_by_the_registry_only() -> None:
 
 
 def test_import_greenloc_is_light() -> None:
-    code = ("import sys, greenloc; heavy = [m for m in ('pandas', 'gymnasium', 'matplotlib', "
-            "'dask', 'greenloc.experiments', 'greenloc.envs', 'greenloc.live') "
-            "if m in sys.modules]; print(','.join(heavy))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip() == ""
+    assert loaded_by("import greenloc", ("pandas", "gymnasium", "matplotlib", "dask",
+                                         "greenloc.experiments", "greenloc.envs",
+                                         "greenloc.live")) == []
 
 
 HEAVY = ("pandas", "matplotlib", "gymnasium", "dask", "greenloc.datasets", "greenloc.experiments",
          "greenloc.reports", "greenloc.sim", "greenloc.envs", "greenloc.live", "greenloc.offline")
 
 
-def _loaded_by(code: str) -> list[str]:
-    """The modules of :data:`HEAVY` a fresh interpreter has loaded after ``code``."""
-    probe = f"import sys\n{code}\nprint(','.join(m for m in {HEAVY!r} if m in sys.modules))"
+def loaded_by(code: str, modules: tuple[str, ...] = HEAVY) -> list[str]:
+    """The ``modules`` (default :data:`HEAVY`) a fresh interpreter has loaded after
+    ``code``."""
+    probe = f"import sys\n{code}\nprint(','.join(m for m in {modules!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True)
     return [m for m in out.stdout.strip().split(",") if m]
@@ -250,20 +248,20 @@ def test_reading_a_home_loads_no_study() -> None:
     """deployment.toml is read without pandas, the SPHERE loader or any study; a recording
     folder (CSV through pandas) without the SPHERE loader, the studies or the reports."""
     example = ROOT / "home" / "data" / "example"
-    deployment = _loaded_by("from greenloc.home.deployment import read_deployment\n"
+    deployment = loaded_by("from greenloc.home.deployment import read_deployment\n"
                             f"read_deployment({str(example)!r})")
     assert deployment == []
-    recording = _loaded_by("from greenloc.home.deployment import read_deployment\n"
+    recording = loaded_by("from greenloc.home.deployment import read_deployment\n"
                            "from greenloc.home.folder import read_recording\n"
                            f"d = read_deployment({str(example)!r})\n"
                            f"read_recording({str(example / 'stream')!r}, d)")
     assert recording == ["pandas"]
-    example = _loaded_by("from greenloc.home.example import copy_example")  # greenloc example
+    example = loaded_by("from greenloc.home.example import copy_example")  # greenloc example
     assert set(example) <= {"pandas"}
 
 
 def test_the_probe_sees_a_study_loaded() -> None:
-    assert {"pandas", "greenloc.datasets"} <= set(_loaded_by("import greenloc.datasets"))
+    assert {"pandas", "greenloc.datasets"} <= set(loaded_by("import greenloc.datasets"))
 
 
 MAX_CLASS_LINES = 200

@@ -5,8 +5,6 @@ them without the service."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ from greenloc.experiments.config import build_config
 from greenloc.live.options import BROKER_KEYS, ReplayOptions, ServeOptions
 from greenloc.localiser.bootstrap import BootstrapRule
 from greenloc.settings import flat_keys
+from tests.test_architecture import loaded_by
 
 _REPLAY = dict(recording="rec", deployment="home.toml", broker="mqtt://h:1", device="phone")
 _SERVE = dict(deployment="home.toml", broker="mqtt://h:1", state="state")
@@ -122,12 +121,9 @@ def test_serve_reads_its_devices_repeated_or_comma_separated() -> None:
 
 
 def test_the_command_line_imports_the_options_without_the_service() -> None:
-    code = ("import sys, greenloc.cli; print(','.join(m for m in ('greenloc.live.service', "
-            "'greenloc.live.engine', 'greenloc.live.replay', 'greenloc.live.mqtt', 'paho') "
-            "if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    assert out.stdout.strip() == ""
+    assert loaded_by("import greenloc.cli", ("greenloc.live.service", "greenloc.live.engine",
+                                             "greenloc.live.replay", "greenloc.live.mqtt",
+                                             "paho")) == []
 
 
 def test_the_package_names_are_imported_when_used() -> None:

@@ -26,12 +26,10 @@ from greenloc.settings import Interval, Key, settings
 from tests.helpers_sensing import COORDS_M, control_model
 
 
-@dataclass
-class ShiftUpdate:
-    """A toy method: every update moves every mean by ``step_db``."""
+class _Shifting:
+    """A toy method's work: every update moves every mean by ``step_db``; no state."""
 
-    step_db: float = 1.0
-    name: ClassVar[str] = "shift"
+    step_db: float
 
     def update(self, model: GaussianHMM, evidence: PlayEvidence) -> GaussianHMM:
         out = model.copy()
@@ -46,6 +44,14 @@ class ShiftUpdate:
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
         assert not state
+
+
+@dataclass
+class ShiftUpdate(_Shifting):
+    """A toy method: every update moves every mean by ``step_db``."""
+
+    step_db: float = 1.0
+    name: ClassVar[str] = "shift"
 
 
 @pytest.fixture
@@ -93,27 +99,13 @@ def test_a_registered_method_round_trips_the_state_file(shift_registered: None,
 
 
 @settings
-class DampedShift:
+class DampedShift(_Shifting):
     """A toy method whose options are a settings model: its [method] table is read by
     the layer."""
 
     step_db: Annotated[float, Key(float, Interval(-10.0, 10.0), "dB added to every mean")
                        ] = 1.0
     name: ClassVar[str] = "damped-shift"
-
-    def update(self, model: GaussianHMM, evidence: PlayEvidence) -> GaussianHMM:
-        out = model.copy()
-        out.means_ = out.means_ + self.step_db
-        return out
-
-    def options(self) -> dict[str, Any]:
-        return {"step_db": self.step_db}
-
-    def get_state(self) -> dict[str, np.ndarray]:
-        return {}
-
-    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
-        assert not state
 
 
 def test_a_method_that_is_a_settings_model_has_its_method_table_read_by_the_layer() -> None:
