@@ -6,11 +6,15 @@ Run from the project root::
     python benchmarks/bench_hmm.py --quick    # skip the cold-compile measurement
 
 For each case, greenloc runs one batched call on (B, T, M) and hmmlearn one call per
-sequence (it has no batch axis). The table gives medians over the repeats, the
-ratio hmmlearn / greenloc, the largest difference between the two posteriors
-(PASS when <= 1e-8), and the tracemalloc peak of one call of each. tracemalloc sees
-NumPy allocations (inputs, outputs, hmmlearn's work arrays) but not the scratch that
-the numba kernels allocate internally, which is printed separately.
+sequence (it has no batch axis), the two taking turns repeat by repeat, three calls in a
+row each. The table gives the least time of a call of each (on a shared virtual machine
+a whole run can be slowed by half: the least is the one other work disturbed least),
+the ratio
+hmmlearn / greenloc, the largest difference
+between the two posteriors (PASS when <= 1e-8), and the tracemalloc peak of one call
+of each. tracemalloc sees NumPy allocations (inputs, outputs, hmmlearn's work arrays)
+but not the scratch that the numba kernels allocate internally, which is printed
+separately.
 
 The hearing model (``missing="hear"``: a missing reading is evidence) is then timed
 against today's (``missing="ignore"``) on the same model and the same data, with a
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -30,7 +35,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +43,9 @@ import numpy as np
 from greenloc import GaussianHMM
 
 TOLERANCE = 1e-8
-TARGET_RATIO = 20.0
+TARGET_RATIO = 40.0
+"""greenloc's batched predict_proba over hmmlearn's, at least (issue 27; the hearing
+model's too, by its cost over today's)."""
 HEARING_TARGET = 1.3
 """The hearing model's per-window cost over today's, at most."""
 
@@ -82,14 +89,22 @@ def hmmlearn_twin(model: GaussianHMM):  # type: ignore[no-untyped-def]
     return twin
 
 
-def median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    fn()  # warm-up (compiles or loads the numba cache on the first greenloc call)
-    times = []
+def alternated_least(fns: Sequence[Callable[[], object]], repeats: int,
+                     run: int = 3) -> list[float]:
+    """The least seconds of a call of each of ``fns`` (the one other work disturbed
+    least), taking turns repeat by repeat so that all see the same load, ``run`` calls in
+    a row each (the first call after another's can find OpenBLAS's threads still spinning
+    on both cores)."""
+    for fn in fns:
+        fn()  # warm-up (compiles or loads the numba cache on the first greenloc call)
+    least = [math.inf] * len(fns)
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for i, fn in enumerate(fns):
+            for _ in range(run):
+                t0 = time.perf_counter()
+                fn()
+                least[i] = min(least[i], time.perf_counter() - t0)
+    return least
 
 
 def peak_bytes(fn: Callable[[], object]) -> int:
@@ -138,7 +153,7 @@ def first_call(cold: bool) -> dict[str, float]:
 @dataclass(frozen=True)
 class Result:
     case: Case
-    ours: float  # seconds, median
+    ours: float  # seconds, least of the repeats
     theirs: float
     diff: float  # max |posterior difference|
     peak_ours: int  # bytes, tracemalloc
@@ -163,8 +178,7 @@ def run_case(case: Case, repeats: int, seed: int) -> Result:
     def theirs() -> np.ndarray:
         return np.stack([twin.predict_proba(x) for x in X])
 
-    t_ours = median_seconds(ours, repeats)
-    t_theirs = median_seconds(theirs, repeats)
+    t_ours, t_theirs = alternated_least((ours, theirs), repeats)
     diff = float(np.max(np.abs(ours() - theirs())))
     # emission terms and scaled emissions: two (T, N) arrays per running sequence
     scratch = 2 * min(numba.get_num_threads(), case.n_batch) * case.n_steps * case.n_states * 8
@@ -219,7 +233,7 @@ def main() -> int:
     print(f"greenloc GaussianHMM vs hmmlearn {hmmlearn.__version__} | numba {numba.__version__}"
           f" ({numba.get_num_threads()} threads) | numpy {np.__version__} | "
           f"{os.cpu_count()} CPUs | load average {os.getloadavg()[0]:.2f} | "
-          f"median of {args.repeats}")
+          f"least of {args.repeats} alternated repeats")
     first_call(cold=False)  # makes sure the on-disk numba cache is there and current
     warm = first_call(cold=False)
     print(f"fresh process, numba cache on disk: import {warm['import']:.2f} s, first "
@@ -258,6 +272,12 @@ def main() -> int:
         met = "MET" if h.ratio <= HEARING_TARGET else "NOT MET"
         print(f"{h.case.name:34s} {h.missing:7.0%} {h.ignore * 1e9:9.0f}ns "
               f"{h.hear * 1e9:8.0f}ns {h.ratio:6.2f}x {'<= ' + str(HEARING_TARGET):>6s} {met}")
+    for r, h in zip(results, hearing, strict=True):
+        if r.case.target is not None:
+            hear_ratio = r.ratio / h.ratio
+            met = "MET" if hear_ratio >= r.case.target else "NOT MET"
+            print(f"{r.case.name}: the hearing model about {hear_ratio:.1f}x hmmlearn (the "
+                  f"ratio over the hearing cost): target >= {r.case.target:.0f}x {met}")
     print(f"load average at the end: {os.getloadavg()[0]:.2f} (timings are unreliable when "
           "other work shares the CPUs)")
     return 0 if all(r.diff <= TOLERANCE for r in results) else 1
