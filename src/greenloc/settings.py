@@ -96,6 +96,24 @@ class Rule(abc.ABC):
         return f"{name} must be {self.requirement(integer)}, got {shown(value)}"
 
 
+class Typed(Rule):
+    """A rule that reads the value itself (its ``typed(name, value)`` refuses, in the
+    format's own words, what is not of its kind or out of its range): it holds whatever
+    ``typed`` returns, and a value must be what its text says."""
+
+    @abc.abstractmethod
+    def typed(self, name: str, value: Any) -> Any:
+        """The value as the key holds it, or the refusal naming ``name``."""
+
+    def contains(self, value: Any) -> bool:
+        """Always: :meth:`typed` refused what is out of range."""
+        return True
+
+    def requirement(self, integer: bool) -> str:
+        """What a value must be, for a message."""
+        return self.text(integer)
+
+
 @dataclass(frozen=True)
 class Interval(Rule):
     """Finite numbers from ``low`` to ``high``, each end included unless open."""

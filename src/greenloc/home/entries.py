@@ -21,7 +21,7 @@ from typing import Annotated, Any, ClassVar, TypeVar
 from greenloc.energy import ACTUATOR_TYPES
 from greenloc.energy import SENSOR_TYPES as ENERGY_SENSOR_TYPES
 from greenloc.errors import GreenlocError
-from greenloc.settings import Interval, Key, Rule, flat_keys, read, refusal, settings
+from greenloc.settings import Interval, Key, Typed, flat_keys, read, refusal, settings
 
 T = TypeVar("T")
 
@@ -50,20 +50,8 @@ _FORBIDDEN_IN_NAMES = re.compile(r'[,"\r\n]')
 # ----------------------------------------------------------------------------- rules
 
 
-class _Own(Rule):
-    """A rule that reads the value itself (``typed``), in the format's words."""
-
-    def contains(self, value: Any) -> bool:
-        """Always: :meth:`typed` refused what is out of range."""
-        return True
-
-    def requirement(self, integer: bool) -> str:
-        """What a value must be, for a message."""
-        return self.text(integer)
-
-
 @dataclasses.dataclass(frozen=True)
-class Finite(_Own):
+class Finite(Typed):
     """A finite number (``what`` in messages), >= ``minimum`` and of magnitude <=
     ``limit`` when given, read as a float."""
 
@@ -93,7 +81,7 @@ class Finite(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class Position(_Own):
+class Position(Typed):
     """``[x, y, z]``: three coordinates, each a :class:`Finite`."""
 
     coordinate: Finite
@@ -112,7 +100,7 @@ class Position(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class CsvName(_Own):
+class CsvName(Typed):
     """A name usable as a CSV field and column (``what`` in messages): non-empty text,
     no comma, quote or line break, no surrounding spaces."""
 
@@ -134,7 +122,7 @@ class CsvName(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class Text(_Own):
+class Text(Typed):
     """Any string."""
 
     def typed(self, name: str, value: Any) -> str:
@@ -149,7 +137,7 @@ class Text(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class Choice(_Own):
+class Choice(Typed):
     """One of a few names, quoted in messages; ``note`` says what they are."""
 
     choices: tuple[str, ...]
@@ -168,7 +156,7 @@ class Choice(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class LocationNames(_Own):
+class LocationNames(Typed):
     """A list of location names (their rules are the deployment's)."""
 
     type_text: ClassVar[str] = "list of str"
@@ -185,7 +173,7 @@ class LocationNames(_Own):
 
 
 @dataclasses.dataclass(frozen=True)
-class Actuator(_Own):
+class Actuator(Typed):
     """An actuator as written: a type name or a table. Read as ``(type, switch)``: the
     switch (a convention's name or a table, read by the live service) for a
     ``switch``, else None."""

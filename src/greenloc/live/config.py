@@ -15,7 +15,7 @@ from typing import Annotated, Any
 from greenloc.errors import GreenlocError
 from greenloc.home.deployment import Deployment
 from greenloc.live.switches import TOPIC_WILDCARDS
-from greenloc.settings import Composed, Flag, Key, Rule, flat_keys, read, settings
+from greenloc.settings import Composed, Flag, Key, Typed, flat_keys, read, settings
 
 SAFE_STATES = ("on", "off", "leave")
 """A switch's state on stop (``[live] safe_state``), in order of precedence."""
@@ -41,20 +41,8 @@ def check_topic_name(value: str, what: str) -> str:
     return value
 
 
-class _Shape(Rule):
-    """A rule that reads the value itself (:meth:`typed`) and so holds any it returns."""
-
-    def contains(self, value: Any) -> bool:
-        """Always (``typed`` refused the others)."""
-        return True
-
-    def requirement(self, integer: bool) -> str:
-        """What a value must be, for a message."""
-        return self.text(integer)
-
-
 @dataclass(frozen=True)
-class Topic(_Shape):
+class Topic(Typed):
     """An MQTT topic without wildcards holding each placeholder of ``holds`` once, as a
     whole level, and no other."""
 
@@ -82,7 +70,7 @@ class Topic(_Shape):
         return "an MQTT topic" + (f" with {held}, each a whole level" if held else "")
 
 
-class Label(_Shape):
+class Label(Typed):
     """A non-empty string."""
 
     def typed(self, name: str, value: Any) -> str:
@@ -104,7 +92,7 @@ def _level(name: Any, key: str) -> str:
     return str(name)
 
 
-class NameMap(_Shape):
+class NameMap(Typed):
     """A table of names, each key one topic level (its values, names of the deployment,
     are checked against it by :func:`live_config`)."""
 
@@ -119,7 +107,7 @@ class NameMap(_Shape):
         return "a table of one-level names"
 
 
-class ZoneMaps(_Shape):
+class ZoneMaps(Typed):
     """A table of cameras (one topic level each), each a table of zone = hard oracle."""
 
     def typed(self, name: str, value: Any) -> dict[str, dict[str, Any]]:
@@ -135,7 +123,7 @@ class ZoneMaps(_Shape):
         return "a table of cameras, each a table of zone = hard oracle"
 
 
-class Patterns(_Shape):
+class Patterns(Typed):
     """Device ids or ``fnmatch`` patterns (each checked by :func:`check_device_pattern`)."""
 
     type_text = "list of str"
@@ -151,7 +139,7 @@ class Patterns(_Shape):
         return "device ids or patterns, one topic level each"
 
 
-class OracleNames(_Shape):
+class OracleNames(Typed):
     """Names of oracles (the deployment's: :func:`live_config`)."""
 
     type_text = "list of str"
@@ -167,7 +155,7 @@ class OracleNames(_Shape):
         return "hard oracles of the deployment"
 
 
-class States(_Shape):
+class States(Typed):
     """A table of oracle = one of :data:`SAFE_STATES`."""
 
     def typed(self, name: str, value: Any) -> dict[str, str]:
@@ -183,7 +171,7 @@ class States(_Shape):
 
 
 @dataclass(frozen=True)
-class Within(_Shape):
+class Within(Typed):
     """A number from ``low`` to ``high`` (NaN refused); ``whole``: a whole one."""
 
     low: float
@@ -205,7 +193,7 @@ class Within(_Shape):
         return f"[{self.low:g}, {self.high:g}]"
 
 
-class OpenUnit(_Shape):
+class OpenUnit(Typed):
     """A probability strictly between 0 and 1."""
 
     def typed(self, name: str, value: Any) -> float:

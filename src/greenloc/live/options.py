@@ -24,7 +24,7 @@ from typing import Annotated, Any, ClassVar
 from greenloc.errors import GreenlocError
 from greenloc.live.messages import CLOCKS, Clock
 from greenloc.localiser.bootstrap import BootstrapRule
-from greenloc.settings import Flag, Key, OneOf, Rule, settings, shown
+from greenloc.settings import Flag, Key, OneOf, Rule, Typed, settings, shown
 
 SPEED_RANGE = (1e-3, 1e6)
 """``--speed``'s bounds, times real time."""
@@ -93,7 +93,7 @@ class Text(Rule):
 
 
 @dataclass(frozen=True)
-class PathTo(Rule):
+class PathTo(Typed):
     """A path (text or a path object, kept as a :class:`~pathlib.Path`) to ``what``;
     whether it exists is for its user to say, in its own words."""
 
@@ -106,10 +106,6 @@ class PathTo(Rule):
             return Path(value)
         raise GreenlocError(f"{name} must be a path, got {shown(value)}")
 
-    def contains(self, value: Path) -> bool:
-        """Always (:meth:`typed` reads it)."""
-        return True
-
     def text(self, integer: bool) -> str:
         """The rule, in words."""
         return self.what
@@ -120,7 +116,7 @@ class PathTo(Rule):
 
 
 @dataclass(frozen=True)
-class Ids(Rule):
+class Ids(Typed):
     """Device ids or patterns, each given apart or several comma-separated (an empty
     item left out): a tuple of them. Each is checked by the service against the topic
     rules, in its turn."""
@@ -137,17 +133,9 @@ class Ids(Rule):
             raise GreenlocError(f"{name} must be device ids, got {shown(value)}")
         return tuple(d.strip() for item in items for d in item.split(",") if d.strip())
 
-    def contains(self, value: tuple[str, ...]) -> bool:
-        """Always (:meth:`typed` reads them)."""
-        return True
-
     def text(self, integer: bool) -> str:
         """The rule, in words."""
         return "device ids or fnmatch patterns, one topic level each ('*': any)"
-
-    def requirement(self, integer: bool) -> str:
-        """What a value must be, for a message."""
-        return self.text(integer)
 
 
 # ----------------------------------------------------------------------------- keys

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from greenloc.errors import GreenlocError
 from greenloc.localiser.fitting import FitSettings, StartingModel, fit_starting_model
 from greenloc.observations import NO_LABEL
-from greenloc.settings import Key, Rule, settings
+from greenloc.settings import Key, Typed, settings
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -48,7 +48,7 @@ MAX_SECONDS_RANGE = (1.0, 90 * 86_400.0)
 
 
 @dataclass(frozen=True)
-class _Bound(Rule):
+class _Bound(Typed):
     """A bound of the rule, ``low`` to ``high`` (``unit`` after it), refused in the
     rule's words; ``whole``: an integer. The value is kept as given."""
 
@@ -65,10 +65,6 @@ class _Bound(Rule):
             raise GreenlocError(f"the bootstrap's {name} must be {self.requirement(self.whole)}"
                                 f"{self.unit}, got {value!r}")
         return value
-
-    def contains(self, value: Any) -> bool:
-        """Always (:meth:`typed` checks the range)."""
-        return True
 
     def text(self, integer: bool) -> str:
         """The range as the docs show it."""
