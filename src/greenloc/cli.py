@@ -30,7 +30,7 @@ from greenloc.experiments.config import (
 )
 from greenloc.live.options import BROKER_KEYS, ReplayOptions, ServeOptions
 from greenloc.localiser.bootstrap import BootstrapRule
-from greenloc.settings import OneOf, default_text, flat_keys, flat_values
+from greenloc.settings import OneOf, default_text, flat_keys, flat_values, read
 
 
 class _OneLineError(click.ClickException):
@@ -706,12 +706,10 @@ def serve(bootstrap_windows: int | None, bootstrap_seconds: float | None,
     if given["model"] is not None and (bootstrap_windows, bootstrap_seconds) != (None, None):
         raise GreenlocError("--bootstrap-windows and --bootstrap-seconds are for a service "
                             "without --model (it bootstraps its model)")
-    try:
-        rule = build_config(BootstrapRule, None, {"min_windows": bootstrap_windows,
-                                                  "max_seconds": bootstrap_seconds})
-    except GreenlocError as exc:  # the option, not the rule's field, named
-        option = "--bootstrap-windows" if "min_windows" in str(exc) else "--bootstrap-seconds"
-        raise GreenlocError(f"{option}: {exc}") from None
+    given_rule = {"min_windows": bootstrap_windows, "max_seconds": bootstrap_seconds}
+    rule, _ = read(BootstrapRule, [  # a refusal names its option, not the rule's field
+        ({key: value}, f"--{_BOOTSTRAP_OPTIONS[key].replace('_', '-')}")
+        for key, value in given_rule.items() if value is not None])
     options = dataclasses.replace(
         build_config(ServeOptions, None, {**given, "devices": device}), bootstrap=rule,
         prepare=_kernel_cache_in)
