@@ -38,10 +38,6 @@ SYSTEM_ACCURACY = ("acc_reinforced", "acc_reinforced_rss")
 _PREDICTION = {"acc_reinforced": "predicted", "acc_reinforced_rss": "predicted_rss"}
 """The step info each system accuracy column scores."""
 
-Predictor = Callable[[FloatArray], NDArray[np.int64]]
-"""A per-window peer: a play's RSS (T, M) -> a location per window (T,)."""
-
-
 def peer_columns(name: str) -> tuple[str, str]:
     """The error and accuracy columns of peer ``name``."""
     return f"err_{name}_m", f"acc_{name}"
@@ -112,6 +108,16 @@ def labelled_by_kinds(truth: Sequence[NDArray[np.int64]], kinds: NDArray[np.int6
             for k, kind in enumerate(ROOM_KINDS)}
 
 
+def _peer_plays(name: str, located: Sequence[NDArray[np.int64]],
+                truths: Sequence[NDArray[np.int64]]) -> list[NDArray[np.int64]]:
+    """Peer ``name``'s locations of each play, checked against the plays' lengths."""
+    plays = [np.asarray(p, dtype=np.int64) for p in located]
+    if [len(p) for p in plays] != [len(t) for t in truths]:
+        raise GreenlocError(f"peer {name!r}: {len(plays)} plays of locations do not match "
+                            f"the {len(truths)} plays scored, window for window")
+    return plays
+
+
 EnergyOfRun = Callable[[Sequence[Mapping[str, Any]]], Mapping[str, FloatArray]]
 """Energy columns (one array per column, one value per play) of a run's infos."""
 
@@ -149,16 +155,18 @@ class ReferenceErrors:
     def compute(cls, source: PlaySource,
                 models: Mapping[str, GaussianHMM | Sequence[GaussianHMM] | None],
                 n_plays: int, *, decoder: Decoder = "map", accuracy: bool = False,
-                peers: Mapping[str, Predictor] | None = None,
+                peers: Mapping[str, Sequence[NDArray[np.int64]]] | None = None,
                 room_kinds: NDArray[np.int64] | None = None) -> ReferenceErrors:
         """Decode plays ``0 .. n_plays - 1`` of ``source`` with each reference model.
 
         ``models`` maps ``"control"`` and ``"underlying"`` to a model, to one model
         per play (a reference fitted on each play's own recording), or to None where
         it is not known. ``accuracy`` adds the room-accuracy columns; ``peers`` maps a
-        peer's name to its per-window predictor, scored on the same plays (both its
-        columns, :func:`peer_columns`). ``room_kinds`` (with ``accuracy``) adds the
-        room accuracy by kind of room (:data:`~greenloc.records.ROOM_KIND_COLUMNS`).
+        peer's name to its location per window of each play (one array per play, as
+        :meth:`greenloc.experiments.peer_labels.PeerLabels.of_stream` gives them),
+        scored on the same plays (both its columns, :func:`peer_columns`).
+        ``room_kinds`` (with ``accuracy``) adds the room accuracy by kind of room
+        (:data:`~greenloc.records.ROOM_KIND_COLUMNS`).
         """
         unknown = sorted(set(models) - set(REFERENCE_COLUMNS))
         if unknown:
@@ -192,12 +200,9 @@ class ReferenceErrors:
                 errors.update(accuracies_by_kind(predicted, truths, room_kinds, "acc_control"))
         if peers:
             distances = distance_matrix_m(source.state_coords_m)
-            # a peer classifies each window on its own: all the plays' windows in one call
-            ends = np.cumsum([p.n_steps for p in plays])[:-1]
-            windows = np.concatenate([p.rss_dbm for p in plays])
-            for name, predict in peers.items():
+            for name, located in peers.items():
                 err_col, acc_col = peer_columns(name)
-                predicted = np.split(np.asarray(predict(windows), dtype=np.int64), ends)
+                predicted = _peer_plays(name, located, truths)
                 errors[err_col] = mean_distances_m(distances, predicted, truths)
                 errors[acc_col] = room_accuracies(predicted, truths)
         return cls(errors, accuracy, room_kinds if accuracy else None)

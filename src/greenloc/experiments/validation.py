@@ -13,7 +13,7 @@ stream's labels are used for scoring only. See ``docs/validation.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -42,7 +42,14 @@ from greenloc.experiments.evaluation import (
     room_kinds,
     stream_columns,
 )
-from greenloc.experiments.peers import Peers, fit_peers
+from greenloc.experiments.peer_labels import (
+    PeerLabels,
+    fit_on,
+    fit_study_peers,
+    locate_stream,
+    study_fits,
+)
+from greenloc.experiments.peers import Peers
 from greenloc.experiments.runner import run_tasks
 from greenloc.experiments.store import ResultStore, input_fingerprint
 from greenloc.hmm import GaussianHMM
@@ -255,16 +262,20 @@ class RunSetup:
     train_names: list[str]
     control: GaussianHMM
     in_sample: dict[str, GaussianHMM]
-    peers: Peers | None = None
+    peer_locations: dict[str, list[NDArray[np.int64]]] | None = None
+    """Each peer's locations of every play (one array per play)."""
 
     def underlying_per_play(self) -> list[GaussianHMM]:
         """The in-sample model of each play's own sequence."""
         return [self.in_sample[info.sequence] for info in self.stream.infos]
 
 
-def make_run(data: ValidationData, config: ValidationConfig, run: int) -> RunSetup:
-    """The test stream of run ``run``, its training sequences, the Control model and
-    the in-sample fit of every test sequence (:func:`fit_in_sample`)."""
+def make_run(data: ValidationData, config: ValidationConfig, run: int,
+             peers: PeerLabels | None = None) -> RunSetup:
+    """The test stream of run ``run``, its training sequences, the Control model, the
+    in-sample fit of every test sequence (:func:`fit_in_sample`) and the peers'
+    locations of its plays: from ``peers`` (the study's, :func:`fit_study_peers`), or
+    fitted here when not given."""
     train_names, test_names = split_for_run(data.names, config, run)
     train = data.by_name(train_names)
     test = data.by_name(test_names)
@@ -272,27 +283,29 @@ def make_run(data: ValidationData, config: ValidationConfig, run: int) -> RunSet
     start = fit_train(train, n, config)
     stream = SequenceStream(test, config.play_windows, data.coords_m,
                             weak_table=start.weak_table)
-    peers = cached_peers(train, n, config.seed)
+    located = peers.of_stream(train_names, config.seed, stream) if peers is not None \
+        else locate_stream(cached_peers(train, n, config.seed), stream)
     return RunSetup(stream, train_names, start.model,
-                    {s.name: fit_in_sample(s, n, config) for s in test}, peers)
+                    {s.name: fit_in_sample(s, n, config) for s in test}, located)
 
 
-_PEERS_CACHE: dict[tuple[tuple[str, ...], int, int], Peers] = {}
-_PEERS_CACHE_SIZE = 16
+_PEERS_CACHE: dict[tuple[tuple[int, ...], int, int], tuple[list[StreamSequence], Peers]] = {}
+_PEERS_CACHE_SIZE = 4
 
 
 def cached_peers(train: Sequence[StreamSequence], n_states: int, seed: int) -> Peers:
-    """The peers fitted on ``train`` (:func:`greenloc.experiments.peers.fit_peers`,
-    the forest seeded by the study seed, so that the same training recordings give the
-    same peers in every run), kept for the runs of this process that train alike."""
-    key = (tuple(s.name for s in train), n_states, seed)
-    peers = _PEERS_CACHE.get(key)
-    if peers is None:
+    """The peers fitted on ``train`` (:func:`greenloc.experiments.peer_labels.fit_on`),
+    kept for the next runs of this process that train on the same sequence objects
+    (runs called one by one; a study fits each training set once,
+    :func:`fit_study_peers`)."""
+    key = (tuple(id(s) for s in train), n_states, seed)
+    kept = _PEERS_CACHE.get(key)
+    if kept is None:
         if len(_PEERS_CACHE) >= _PEERS_CACHE_SIZE:
             _PEERS_CACHE.pop(next(iter(_PEERS_CACHE)))
-        peers = _PEERS_CACHE[key] = fit_peers([s.rss_dbm for s in train],
-                                              [s.labels for s in train], n_states, seed=seed)
-    return peers
+        # the sequences are kept with their peers, so that their ids are not reused
+        kept = _PEERS_CACHE[key] = (list(train), fit_on(train, n_states, seed))
+    return kept[1]
 
 
 def fit_in_sample(sequence: StreamSequence, n_states: int,
@@ -306,10 +319,11 @@ def fit_in_sample(sequence: StreamSequence, n_states: int,
                             config.fit)
 
 
-def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
-                       ) -> pd.DataFrame:
-    """Every policy of ``config`` on run ``run``: the per-play records."""
-    setup = make_run(data, config, run)
+def run_validation_run(data: ValidationData, config: ValidationConfig, run: int,
+                       peers: PeerLabels | None = None) -> pd.DataFrame:
+    """Every policy of ``config`` on run ``run``: the per-play records (the peers'
+    locations from ``peers``, or fitted for the run when not given)."""
+    setup = make_run(data, config, run, peers)
     stream = setup.stream
     localiser = AdaptiveLocaliser(setup.control, stream.state_coords_m,
                                   method=config.update_method())
@@ -319,7 +333,7 @@ def run_validation_run(data: ValidationData, config: ValidationConfig, run: int
     references = ReferenceErrors.compute(
         stream, {"control": setup.control, "underlying": setup.underlying_per_play()},
         stream.n_plays, accuracy=True,
-        peers=setup.peers.predictors() if setup.peers is not None else None,
+        peers=setup.peer_locations,
         room_kinds=kinds)
     keys = {"scenario": config.scenario, "run": run,
             "train_sequences": ",".join(setup.train_names)}
@@ -362,6 +376,15 @@ def matched_duty_cycle(records: Sequence[Mapping[str, Any]], seed: Seed) -> Cont
     return duty_cycle_controller(sum(later), max(len(later), 1), seed)
 
 
+@dataclass(frozen=True, eq=False)
+class StudyInputs:
+    """What every run of a study reads: its data and, fitted once for all its runs,
+    the peers' locations (None: each run fits its own)."""
+
+    data: ValidationData
+    peers: PeerLabels | None = None
+
+
 @dataclass(frozen=True)
 class ValidationTask:
     """One run of the validation: every policy over the run's test stream."""
@@ -374,9 +397,9 @@ class ValidationTask:
         """Stable file name of the task's records (``A-run0007``)."""
         return f"{self.config.scenario}-run{self.run:04d}"
 
-    def __call__(self, shared: ValidationData) -> pd.DataFrame:
-        """The run's records on the study's data (sent once to each worker)."""
-        return run_validation_run(shared, self.config, self.run)
+    def __call__(self, shared: StudyInputs) -> pd.DataFrame:
+        """The run's records on the study's inputs (sent once to each worker)."""
+        return run_validation_run(shared.data, self.config, self.run, shared.peers)
 
 
 def check_config_on_data(data: ValidationData, config: ValidationConfig) -> None:
@@ -444,20 +467,23 @@ def validation_tasks(config: ValidationConfig, data: ValidationData) -> list[Val
 def run_validation(config: ValidationConfig, data: ValidationData, out_dir: str | Path, *,
                    workers: int | None = None, dask_scheduler: str | None = None,
                    progress: bool = True, extra_config: dict[str, Any] | None = None,
-                   inputs: Mapping[str, str] | None = None) -> pd.DataFrame:
+                   inputs: Mapping[str, str] | None = None,
+                   peers: PeerLabels | None = None) -> pd.DataFrame:
     """Run (or resume) the study into ``out_dir``; write and return ``records.parquet``.
 
     ``inputs`` is the fingerprint of the data files
     (:func:`greenloc.experiments.store.input_fingerprint`): with it, resuming after
-    the files changed is refused.
+    the files changed is refused. ``peers``: the peers' locations fitted once for the
+    study (:func:`fit_study_peers`); without them each run fits its own.
     """
     saved = {"validation": config.to_dict(),
              "camera_remaps": {k: v for k, v in sorted(data.remaps.items()) if v},
              **(extra_config or {})}
     store = ResultStore(out_dir, saved, inputs=inputs)
     tasks = validation_tasks(config, data)
-    keys = run_tasks(tasks, store, shared=data, workers=workers, dask_scheduler=dask_scheduler,
-                     progress=progress, description=f"validation {config.scenario}")
+    keys = run_tasks(tasks, store, shared=StudyInputs(data, peers), workers=workers,
+                     dask_scheduler=dask_scheduler, progress=progress,
+                     description=f"validation {config.scenario}")
     records = store.gather(keys, list(VALIDATION.sort_by))
     store.write_records(records)
     return records
@@ -556,6 +582,19 @@ def load_balanced_study(root: str | Path,
     return config, LoadedStudy(data, sphere_fingerprint(root))
 
 
+PEERS_DIR = "peers"
+"""The folder of a study's peer fits (:mod:`greenloc.experiments.peer_labels`)."""
+_DATA_KEYS = ("window_seconds", "trust_cameras", "annotator")
+"""The config keys that shape the data the peers are fitted on (one study shares them)."""
+
+
+def training_sets(data: ValidationData, configs: Iterable[ValidationConfig]
+                  ) -> list[tuple[list[str], int]]:
+    """The training sequences and seed of every run of ``configs``."""
+    return [(split_for_run(data.names, c, run)[0], c.seed) for c in configs
+            for run in range(c.runs)]
+
+
 def run_validation_study(root: str | Path, out_dir: str | Path,
                          configs: Sequence[ValidationConfig], *, workers: int | None = None,
                          dask_scheduler: str | None = None, progress: bool = True,
@@ -583,13 +622,20 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
             log(f"camera audit: {name}: camera files do not see their own rooms; "
                 f"applying {describe_remap(remap)} (--trust-cameras keeps them)")
 
+    # the compared methods run the same splits: one fit of each training set for all
+    peers = fit_study_peers(
+        study_fits(training_sets(data, configs)), data, out / PEERS_DIR,
+        {"peers": {k: configs[0].to_dict()[k] for k in _DATA_KEYS},
+         "camera_remaps": {k: v for k, v in sorted(data.remaps.items()) if v}},
+        workers=workers, dask_scheduler=dask_scheduler, progress=progress, inputs=inputs)
+
     def run_all(chosen: Sequence[ValidationConfig], root_out: Path) -> pd.DataFrame:
         frames = []
         for c in chosen:
             where = root_out if len(chosen) == 1 else root_out / f"scenario-{c.scenario}"
             frames.append(run_validation(c, data, where, workers=workers,
                                          dask_scheduler=dask_scheduler, progress=progress,
-                                         inputs=inputs))
+                                         inputs=inputs, peers=peers))
         return pd.concat(frames, ignore_index=True)
 
     records = run_all(configs, out)
