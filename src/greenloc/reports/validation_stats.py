@@ -110,12 +110,15 @@ def _at_points(frame: pd.DataFrame, pts: Sequence[float], window: float) -> pd.D
     """:func:`at_points` of checked records (:func:`prepare_validation`), points and
     window."""
     errors = (*validation_errors(frame), *validation_accuracies(frame))
+    keys = list(VAL_RUN_KEYS)
+    key_values = [frame[k].to_numpy() for k in keys]
+    frac_all = frame["fraction"].to_numpy(dtype=float)
+    errs_all = frame[list(errors)].to_numpy(dtype=float)
+    plays_all = frame["play"].to_numpy()
+    s1_all = frame["in_s1"].to_numpy(dtype=bool)
     rows = []
-    for key, run in frame.groupby(list(VAL_RUN_KEYS), sort=True):
-        frac = run["fraction"].to_numpy(dtype=float)
-        errs = run[list(errors)].to_numpy(dtype=float)
-        plays = run["play"].to_numpy()
-        s1 = run["in_s1"].to_numpy(dtype=bool)
+    for first, run in _runs(frame, keys):
+        frac, errs = frac_all[run], errs_all[run]
         for p in pts:
             reached = np.flatnonzero(frac >= p - TOL)
             if reached.size == 0:
@@ -127,13 +130,26 @@ def _at_points(frame: pd.DataFrame, pts: Sequence[float], window: float) -> pd.D
                 # an all-NaN window (no scored step) gives NaN, silently
                 warnings.simplefilter("ignore", category=RuntimeWarning)
                 means = np.nanmean(errs[in_window], axis=0)
-            row = dict(zip(VAL_RUN_KEYS, key, strict=True))
-            row.update(point=p, play=plays[i], fraction=frac[i], in_s1=bool(s1[i]),
-                       n_window=int(in_window.sum()))
+            row = {k: v[first] for k, v in zip(keys, key_values, strict=True)}
+            row.update(point=p, play=plays_all[run[i]], fraction=frac[i],
+                       in_s1=bool(s1_all[run[i]]), n_window=int(in_window.sum()))
             row.update(dict(zip(errors, map(float, means), strict=True)))
             rows.append(row)
     columns = [*VAL_RUN_KEYS, "point", "play", "fraction", "in_s1", "n_window", *errors]
     return pd.DataFrame(rows, columns=columns)
+
+
+def _runs(frame: pd.DataFrame, keys: list[str]) -> list[tuple[int, NDArray[np.intp]]]:
+    """The rows of each group of ``keys``, in the groups' sorted order and each group's
+    rows in record order (as ``groupby(keys, sort=True)`` gives them): the position of
+    its first row and of all its rows. Array slices, not a frame per group."""
+    ids = frame.groupby(keys, sort=True).ngroup().to_numpy()
+    order = np.argsort(ids, kind="stable")
+    order = order[ids[order] >= 0]  # rows with a missing key belong to no group
+    if order.size == 0:
+        return []
+    starts = np.flatnonzero(np.diff(ids[order], prepend=-1))
+    return [(int(run[0]), run) for run in np.split(order, starts[1:])]
 
 
 def point_columns(values: pd.DataFrame, by: list[str], col: str,
@@ -221,18 +237,21 @@ def stream_accuracy(records: pd.DataFrame) -> pd.DataFrame:
     """
     frame = prepare_validation(records, ("n_labelled",))
     accs = set(validation_accuracies(frame))
+    models = [e for e in validation_errors(frame) if ACCURACY[e] in accs]
+    w = frame["n_labelled"].to_numpy(dtype=float)
+    second = frame["fraction"].to_numpy(dtype=float) > 0.5 + TOL
+    columns = {c: frame[c].to_numpy(dtype=float) for e in models for c in (e, ACCURACY[e])}
+    scenarios, policies = frame["scenario"].to_numpy(), frame["policy"].to_numpy()
+    runs_of: dict[tuple[Any, Any], list[NDArray[np.intp]]] = {}
+    for first, run in _runs(frame, list(VAL_RUN_KEYS)):
+        runs_of.setdefault((scenarios[first], policies[first]), []).append(run)
     rows = []
-    for (scenario, policy), sub in frame.groupby(["scenario", "policy"], sort=True):
-        w = sub["n_labelled"].to_numpy(dtype=float)
-        second = (sub["fraction"].to_numpy(dtype=float) > 0.5 + TOL)
-        for err in validation_errors(frame):
-            acc = ACCURACY[err]
-            if acc not in accs:
-                continue
+    for (scenario, policy), runs in runs_of.items():
+        for err in models:
             per_run = []
-            for _, run in sub.assign(_w=w, _h2=second).groupby("run", sort=True):
-                a, e = run[acc].to_numpy(float), run[err].to_numpy(float)
-                rw, h2 = run["_w"].to_numpy(float), run["_h2"].to_numpy(bool)
+            for run in runs:
+                a, e = columns[ACCURACY[err]][run], columns[err][run]
+                rw, h2 = w[run], second[run]
                 ok = np.isfinite(a) & (rw > 0)
                 per_run.append((_weighted(a, rw, ok), _weighted(e, rw, ok),
                                 _weighted(a, rw, ok & h2), _weighted(e, rw, ok & h2)))
