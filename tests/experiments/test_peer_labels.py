@@ -23,7 +23,9 @@ from greenloc.experiments.validation import (
     ValidationData,
     balanced_config,
     make_run,
+    run_validation,
     run_validation_run,
+    run_validations,
     scenario_config,
     training_sets,
 )
@@ -114,3 +116,18 @@ def test_peer_locations_must_match_the_plays(data: ValidationData) -> None:
     with pytest.raises(GreenlocError, match="do not match"):
         ReferenceErrors.compute(setup.stream, {"control": setup.control},
                                 setup.stream.n_plays, accuracy=True, peers=short)
+
+
+def test_a_batch_of_configs_gives_each_the_records_it_gets_alone(data: ValidationData,
+                                                                  tmp_path: Path) -> None:
+    a = ValidationConfig(runs=2, seed=2, policies=("greedy",), duty_cycles=False)
+    b = scenario_config("B", replace(a, runs=1))
+    batch = run_validations([("A", a, tmp_path / "a"), ("B", b, tmp_path / "b")], data,
+                            workers=2, progress=False, peers_dir=tmp_path / "peers")
+    alone = [run_validation(c, data, tmp_path / f"alone-{c.scenario}", workers=1,
+                            progress=False) for c in (a, b)]
+    for ours, theirs in zip(batch, alone, strict=True):
+        pd.testing.assert_frame_equal(ours, theirs)
+    fitted = sorted(p.stem for p in (tmp_path / "peers" / "parts").iterdir())
+    assert fitted == [f.key for f in study_fits(training_sets(data, [a, b]))]
+    assert not (tmp_path / "alone-A" / "peers").exists()  # a run alone fits its own

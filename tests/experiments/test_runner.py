@@ -22,9 +22,9 @@ from greenloc.cli import main
 from greenloc.errors import GreenlocError
 from greenloc.experiments import runner
 from greenloc.experiments.config import SimulationConfig
-from greenloc.experiments.runner import RESUME_HINT, run_tasks
+from greenloc.experiments.runner import RESUME_HINT, run_task_batches, run_tasks
 from greenloc.experiments.simulation import run_simulation
-from greenloc.experiments.store import ResultStore
+from greenloc.experiments.store import ResultStore, StoreSet
 
 TINY = SimulationConfig(aps=(5,), cells=(10,), coverage=(0.5,), layouts=2, plays=3, steps=10,
                         policies=("greedy",))
@@ -86,6 +86,33 @@ def test_shared_data_reach_every_task_serial_and_pool(tmp_path: Path) -> None:
                                   pool.drop(columns=["numba_threads", "pid"]))
     assert (pool["numba_threads"] == 1).all()
     assert os.getpid() not in set(pool["pid"])
+
+
+def test_a_batch_of_studies_saves_each_task_in_its_own_store(tmp_path: Path) -> None:
+    first, second = _store(tmp_path, "first"), _store(tmp_path / "deeper", "second")
+    keys = run_task_batches(
+        [("first", [ProbeTask(i) for i in range(3)], first),
+         ("deeper/second", [ProbeTask(i) for i in range(2, 5)], second)],
+        shared=SHARED, workers=2, progress=False)
+    assert keys == [["probe000", "probe001", "probe002"], ["probe002", "probe003", "probe004"]]
+    assert sorted(p.stem for p in (first.root / "parts").iterdir()) == keys[0]
+    assert sorted(p.stem for p in (second.root / "parts").iterdir()) == keys[1]
+    both = second.gather(keys[1], ["index"])
+    assert both["value"].tolist() == [1002, 1003, 1004]
+    pids = set(first.gather(keys[0], ["index"])["pid"]) | set(both["pid"])
+    assert len(pids) <= 2  # one pool for both studies
+    stamps = {p: p.stat().st_mtime_ns for p in (first.root / "parts").iterdir()}
+    run_task_batches([("first", [ProbeTask(i) for i in range(3)], first)], shared=SHARED,
+                     workers=1, progress=False)
+    assert stamps == {p: p.stat().st_mtime_ns for p in (first.root / "parts").iterdir()}
+
+
+def test_a_batch_needs_distinct_labels(tmp_path: Path) -> None:
+    with pytest.raises(GreenlocError, match="its own label"):
+        run_task_batches([("a", [ProbeTask(0)], _store(tmp_path, "x")),
+                          ("a", [ProbeTask(1)], _store(tmp_path, "y"))], progress=False)
+    with pytest.raises(GreenlocError, match="names no store"):
+        StoreSet({"a": _store(tmp_path, "z")}).is_done("b/probe000")
 
 
 class _CountingPool(ProcessPoolExecutor):

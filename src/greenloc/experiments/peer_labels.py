@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -28,12 +28,22 @@ from greenloc.experiments.store import ResultStore
 from greenloc.home.stream import SequenceStream, StreamSequence
 from greenloc.records import PEER_NAMES
 
-if TYPE_CHECKING:
-    from greenloc.experiments.validation import ValidationData
-
 IntArray = NDArray[np.int64]
 
 _SORT_BY = ["seed", "train", "sequence", "window"]
+
+
+class Recordings(Protocol):
+    """What the peers are fitted on and locate: a study's labelled sequences
+    (:class:`greenloc.experiments.validation.ValidationData`)."""
+
+    @property
+    def sequences(self) -> tuple[StreamSequence, ...]: ...
+
+    @property
+    def locations(self) -> tuple[str, ...]: ...
+
+    def by_name(self, names: Sequence[str]) -> list[StreamSequence]: ...
 _TRAIN_SEP = ","
 
 
@@ -58,7 +68,7 @@ class PeerFit:
         """Stable file name of the task's locations (``peers-s0-00001-00002-00003``)."""
         return f"peers-s{self.seed}-" + "-".join(self.train)
 
-    def __call__(self, shared: ValidationData) -> pd.DataFrame:
+    def __call__(self, shared: Recordings) -> pd.DataFrame:
         """Each peer's location per window of the sequences outside the training set."""
         peers = fit_on(shared.by_name(self.train), len(shared.locations), self.seed)
         frames = []
@@ -138,7 +148,7 @@ def study_fits(training_sets: Iterable[tuple[Sequence[str], int]]) -> list[PeerF
     return [PeerFit(train, seed) for train, seed in distinct]
 
 
-def fit_study_peers(fits: Sequence[PeerFit], data: ValidationData, out_dir: str | Path,
+def fit_study_peers(fits: Sequence[PeerFit], data: Recordings, out_dir: str | Path,
                     saved: dict[str, Any], *, workers: int | None = None,
                     dask_scheduler: str | None = None, progress: bool = True,
                     inputs: Mapping[str, str] | None = None) -> PeerLabels:

@@ -30,6 +30,7 @@ from collections import deque
 from collections.abc import Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from multiprocessing import get_context
 from multiprocessing import util as mp_util
 from types import FrameType
@@ -39,7 +40,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from greenloc.errors import GreenlocError
-from greenloc.experiments.store import ResultStore
+from greenloc.experiments.store import SEP, ResultStore, StoreSet
 
 RESUME_HINT = "finished tasks are saved; run the same command again to resume"
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -68,12 +69,58 @@ class Task(Protocol):
     def __call__(self, shared: Any) -> pd.DataFrame: ...
 
 
+class TaskStore(Protocol):
+    """Where finished tasks are saved (:class:`~greenloc.experiments.store.ResultStore`,
+    or a :class:`~greenloc.experiments.store.StoreSet` of several)."""
+
+    identity: str
+
+    def is_done(self, key: str) -> bool: ...
+
+    def save_part(self, key: str, frame: pd.DataFrame) -> None: ...
+
+
+@dataclass(frozen=True)
+class _Routed:
+    """A study's task in a batch of several studies': its key prefixed by the study's
+    label (:class:`~greenloc.experiments.store.StoreSet`)."""
+
+    label: str
+    task: Task
+
+    @property
+    def key(self) -> str:
+        return f"{self.label}{SEP}{self.task.key}"
+
+    def __call__(self, shared: Any) -> pd.DataFrame:
+        return self.task(shared)
+
+
+def run_task_batches(batches: Sequence[tuple[str, Sequence[Task], ResultStore]], *,
+                     shared: Any = None, workers: int | None = None,
+                     dask_scheduler: str | None = None, progress: bool = True,
+                     description: str = "tasks") -> list[list[str]]:
+    """Run the tasks of several studies as one batch, as :func:`run_tasks` runs one's.
+
+    ``batches`` holds each study's label, tasks and store; one pool of workers (or one
+    Dask client) runs them all, and each task's records go to its own study's store.
+    Returns each study's task keys, in the order of ``batches``.
+    """
+    stores = StoreSet({label: store for label, _, store in batches})
+    if len(stores.stores) != len(batches):
+        raise GreenlocError("each study of a batch needs its own label")
+    run_tasks([_Routed(label, t) for label, tasks, _ in batches for t in tasks], stores,
+              shared=shared, workers=workers, dask_scheduler=dask_scheduler,
+              progress=progress, description=description)
+    return [[t.key for t in tasks] for _, tasks, _ in batches]
+
+
 def default_workers() -> int:
     """All local cores."""
     return max(1, os.cpu_count() or 1)
 
 
-def run_tasks(tasks: Sequence[Task], store: ResultStore, *, shared: Any = None,
+def run_tasks(tasks: Sequence[Task], store: TaskStore, *, shared: Any = None,
               workers: int | None = None, dask_scheduler: str | None = None,
               progress: bool = True, description: str = "tasks") -> list[str]:
     """Run every task not yet in ``store``; save each result as soon as it is done.
@@ -82,7 +129,7 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, *, shared: Any = None,
     ----------
     tasks : sequence of Task
         The run's tasks (unique keys).
-    store : ResultStore
+    store : ResultStore or StoreSet
         Where finished tasks are saved; its identity names the tasks on Dask.
     shared : object, optional
         Data every task receives as its argument, sent once to each worker.

@@ -252,6 +252,45 @@ class ResultStore:
                           binary=True)
 
 
+class StoreSet:
+    """Several studies' stores behind one: their tasks run as one batch (one pool of
+    workers) and each task's records are saved in its own study's store.
+
+    A task's key in the set is ``<label>/<key>``, its study's label (which may hold
+    ``/`` itself: a folder below the study's) and its key there (which does not); the
+    set's identity is that of all its stores.
+    """
+
+    def __init__(self, stores: Mapping[str, ResultStore]) -> None:
+        if not stores or not all(stores):
+            raise GreenlocError("a store set needs at least one store, each with a label")
+        self.stores = dict(stores)
+        joined = "\n".join(f"{label}={store.identity}" for label, store in self.stores.items())
+        self.identity = hashlib.sha256(joined.encode()).hexdigest()
+
+    def _route(self, key: str) -> tuple[ResultStore, str]:
+        label, sep, inner = key.rpartition(SEP)
+        store = self.stores.get(label)
+        if not sep or store is None:
+            raise GreenlocError(f"task {key!r} names no store of this set (labels: "
+                                f"{', '.join(self.stores)})")
+        return store, inner
+
+    def is_done(self, key: str) -> bool:
+        """Whether task ``<label>/<key>`` has finished in its study's store."""
+        store, inner = self._route(key)
+        return store.is_done(inner)
+
+    def save_part(self, key: str, frame: pd.DataFrame) -> None:
+        """Save task ``<label>/<key>``'s records in its study's store."""
+        store, inner = self._route(key)
+        store.save_part(inner, frame)
+
+
+SEP = "/"
+"""Between a study's label and a task's key in a :class:`StoreSet`."""
+
+
 def _read_identity(path: Path) -> dict[str, Any]:
     try:
         saved = json.loads(path.read_text(encoding="utf-8"))

@@ -50,7 +50,7 @@ from greenloc.experiments.peer_labels import (
     study_fits,
 )
 from greenloc.experiments.peers import Peers
-from greenloc.experiments.runner import run_tasks
+from greenloc.experiments.runner import run_task_batches
 from greenloc.experiments.store import ResultStore, input_fingerprint
 from greenloc.hmm import GaussianHMM
 from greenloc.home.stream import SequenceStream, StreamSequence, cut_plays
@@ -476,17 +476,57 @@ def run_validation(config: ValidationConfig, data: ValidationData, out_dir: str 
     the files changed is refused. ``peers``: the peers' locations fitted once for the
     study (:func:`fit_study_peers`); without them each run fits its own.
     """
-    saved = {"validation": config.to_dict(),
-             "camera_remaps": {k: v for k, v in sorted(data.remaps.items()) if v},
-             **(extra_config or {})}
-    store = ResultStore(out_dir, saved, inputs=inputs)
-    tasks = validation_tasks(config, data)
-    keys = run_tasks(tasks, store, shared=StudyInputs(data, peers), workers=workers,
-                     dask_scheduler=dask_scheduler, progress=progress,
-                     description=f"validation {config.scenario}")
-    records = store.gather(keys, list(VALIDATION.sort_by))
-    store.write_records(records)
-    return records
+    return run_validations([(config.scenario, config, Path(out_dir))], data, workers=workers,
+                           dask_scheduler=dask_scheduler, progress=progress,
+                           extra_config=extra_config, inputs=inputs, peers=peers)[0]
+
+
+def run_validations(studies: Sequence[tuple[str, ValidationConfig, Path]],
+                    data: ValidationData, *, workers: int | None = None,
+                    dask_scheduler: str | None = None, progress: bool = True,
+                    extra_config: dict[str, Any] | None = None,
+                    inputs: Mapping[str, str] | None = None,
+                    peers: PeerLabels | None = None,
+                    peers_dir: Path | None = None) -> list[pd.DataFrame]:
+    """:func:`run_validation` of several configs on the same data, their runs one batch
+    of tasks (one pool of workers: no start-up and no idle worker between them).
+
+    ``studies`` holds each config's label (distinct), config and output folder; each
+    folder gets its config's ``records.parquet``, and the records are returned in the
+    order of ``studies``. With ``peers_dir`` (and no ``peers``), the peers of every
+    training set of the runs are fitted there first, once each (:func:`fit_study_peers`),
+    after each folder has been checked for resuming.
+    """
+    remaps = {k: v for k, v in sorted(data.remaps.items()) if v}
+    stores = [ResultStore(where, {"validation": config.to_dict(), "camera_remaps": remaps,
+                                  **(extra_config or {})}, inputs=inputs)
+              for _, config, where in studies]
+    if peers is None and peers_dir is not None:
+        configs = [config for _, config, _ in studies]
+        peers = fit_study_peers(
+            study_fits(training_sets(data, configs)), data, peers_dir,
+            {"peers": {k: configs[0].to_dict()[k] for k in _DATA_KEYS},
+             "camera_remaps": remaps, **(extra_config or {})},
+            workers=workers, dask_scheduler=dask_scheduler, progress=progress, inputs=inputs)
+    batches = [(label, validation_tasks(config, data), store)
+               for (label, config, _), store in zip(studies, stores, strict=True)]
+    all_keys = run_task_batches(
+        batches, shared=StudyInputs(data, peers), workers=workers,
+        dask_scheduler=dask_scheduler, progress=progress,
+        description=_description([config for _, config, _ in studies]))
+    out = []
+    for store, keys in zip(stores, all_keys, strict=True):
+        records = store.gather(keys, list(VALIDATION.sort_by))
+        store.write_records(records)
+        out.append(records)
+    return out
+
+
+def _description(configs: Sequence[ValidationConfig]) -> str:
+    """The progress bar's label of a batch: ``validation A, B`` (and its methods)."""
+    scenarios = ", ".join(dict.fromkeys(c.scenario for c in configs))
+    methods = list(dict.fromkeys(c.method for c in configs))
+    return f"validation {scenarios}" + (f" ({', '.join(methods)})" if len(methods) > 1 else "")
 
 
 def apply_scenario(config: ValidationConfig, *, keep_sequences: bool = False
@@ -622,35 +662,38 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
             log(f"camera audit: {name}: camera files do not see their own rooms; "
                 f"applying {describe_remap(remap)} (--trust-cameras keeps them)")
 
-    # the compared methods run the same splits: one fit of each training set for all
-    peers = fit_study_peers(
-        study_fits(training_sets(data, configs)), data, out / PEERS_DIR,
-        {"peers": {k: configs[0].to_dict()[k] for k in _DATA_KEYS},
-         "camera_remaps": {k: v for k, v in sorted(data.remaps.items()) if v}},
-        workers=workers, dask_scheduler=dask_scheduler, progress=progress, inputs=inputs)
-
-    def run_all(chosen: Sequence[ValidationConfig], root_out: Path) -> pd.DataFrame:
-        frames = []
-        for c in chosen:
-            where = root_out if len(chosen) == 1 else root_out / f"scenario-{c.scenario}"
-            frames.append(run_validation(c, data, where, workers=workers,
-                                         dask_scheduler=dask_scheduler, progress=progress,
-                                         inputs=inputs, peers=peers))
-        return pd.concat(frames, ignore_index=True)
-
-    records = run_all(configs, out)
+    methods = [m for m in dict.fromkeys(compare_methods) if m not in {c.method for c in configs}]
+    studies = [*_studies(configs, out, ""), *(
+        study for m in methods
+        for study in _studies([replace(c, method=m) for c in configs], out / f"method-{m}",
+                              f"method-{m}"))]
+    frames = run_validations(studies, data, workers=workers, dask_scheduler=dask_scheduler,
+                             progress=progress, inputs=inputs, peers_dir=out / PEERS_DIR)
+    records = pd.concat(frames[:len(configs)], ignore_index=True)
     if len(configs) > 1:
         out.mkdir(parents=True, exist_ok=True)
         write_with(out / "records.parquet", lambda fh: records.to_parquet(fh, index=False),
                    binary=True)
-    others = {m: run_all([replace(c, method=m) for c in configs], out / f"method-{m}")
-              for m in compare_methods if m not in {c.method for c in configs}}
+    others = {m: pd.concat(frames[(i + 1) * len(configs):(i + 2) * len(configs)],
+                           ignore_index=True) for i, m in enumerate(methods)}
     saved = {c.scenario: c.to_dict() for c in configs}
     notes = validation_notes(records, data, configs)
     if others:
         notes += "\n" + method_comparison_markdown(configs[0].method, records, others)
     report = write_validation_report(records, out, config=saved, notes=notes)
     return records, report
+
+
+def _studies(configs: Sequence[ValidationConfig], root_out: Path,
+             label: str) -> list[tuple[str, ValidationConfig, Path]]:
+    """Each config's label and folder under ``root_out``: the folder itself for one
+    config, ``scenario-<name>`` below it for several."""
+    def named(c: ValidationConfig) -> str:
+        return "/".join(p for p in (label, f"scenario-{c.scenario}") if p)
+
+    if len(configs) == 1:
+        return [(label or configs[0].scenario, configs[0], root_out)]
+    return [(named(c), c, root_out / f"scenario-{c.scenario}") for c in configs]
 
 
 def method_comparison(records_by_method: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
