@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -10,7 +11,7 @@ from matplotlib.figure import Figure
 
 from greenloc.atomic import TEMP_SUFFIX, atomic_open, write_bytes, write_csv, write_text
 from greenloc.errors import GreenlocError
-from greenloc.reports.files import figure_stem, save_figure, slug
+from greenloc.reports.files import FigureJob, figure_stem, save_figure, save_figures, slug
 
 
 def _temps(folder: Path) -> list[Path]:
@@ -78,3 +79,22 @@ def test_figure_stems() -> None:
     assert figure_stem("validation_error", "softmax", "A") == "fig19_error_softmax_A"
     assert figure_stem("dependence", "always-on") == "dependence_always-on"
     assert slug("a b/c_d-e") == "a-b-c_d-e"
+
+
+def _line_figure(values: list[float], title: str) -> Figure:
+    fig = Figure(figsize=(3, 2))
+    fig.add_subplot().plot(values)
+    fig.suptitle(title)
+    return fig
+
+
+def test_figures_drawn_by_workers_are_those_drawn_here(tmp_path: Path) -> None:
+    jobs = [FigureJob(_line_figure, ([1.0, float(i), 2.0], f"figure {i}"),
+                      tmp_path / "{}" / f"f{i}", ("png",)) for i in range(3)]
+    here = save_figures([replace(j, stem=Path(str(j.stem).format("here"))) for j in jobs])
+    there = save_figures([replace(j, stem=Path(str(j.stem).format("there"))) for j in jobs],
+                         workers=2)
+    assert [[p.name for p in paths] for paths in there] == [["f0.png"], ["f1.png"], ["f2.png"]]
+    for mine, theirs in zip(here, there, strict=True):
+        assert mine[0].read_bytes() == theirs[0].read_bytes()
+    assert save_figures([], workers=2) == []

@@ -299,3 +299,14 @@ def test_old_records_without_accuracy_keep_the_old_table1(records: pd.DataFrame)
     t1 = table1(records)
     assert not any("acc" in c for c in t1.columns)
     assert "room accuracy" not in table1_markdown(t1)
+
+
+def test_report_drawn_by_workers_is_the_same(records: pd.DataFrame, tmp_path: Path) -> None:
+    one = write_validation_report(records, tmp_path / "one", formats=("png",))
+    two = write_validation_report(records, tmp_path / "two", formats=("png",), workers=2)
+    assert two.read_text() == one.read_text()
+    ours = sorted(p.relative_to(tmp_path / "one") for p in (tmp_path / "one").rglob("*.*"))
+    assert ours == sorted(p.relative_to(tmp_path / "two") for p in (tmp_path / "two").rglob("*.*"))
+    assert any(p.suffix == ".png" for p in ours)
+    for path in ours:
+        assert (tmp_path / "one" / path).read_bytes() == (tmp_path / "two" / path).read_bytes()

@@ -50,7 +50,7 @@ from greenloc.experiments.peer_labels import (
     study_fits,
 )
 from greenloc.experiments.peers import Peers
-from greenloc.experiments.runner import run_task_batches
+from greenloc.experiments.runner import default_workers, run_task_batches
 from greenloc.experiments.store import ResultStore, input_fingerprint
 from greenloc.hmm import GaussianHMM
 from greenloc.home.stream import SequenceStream, StreamSequence, cut_plays
@@ -680,7 +680,8 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
     notes = validation_notes(records, data, configs)
     if others:
         notes += "\n" + method_comparison_markdown(configs[0].method, records, others)
-    report = write_validation_report(records, out, config=saved, notes=notes)
+    report = write_validation_report(records, out, config=saved, notes=notes,
+                                     workers=workers or default_workers())
     return records, report
 
 

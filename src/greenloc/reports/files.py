@@ -8,7 +8,13 @@ file (tables and reports are written with :func:`greenloc.atomic.write_csv` and
 from __future__ import annotations
 
 import os
+import signal
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 from matplotlib.figure import Figure
 
@@ -27,6 +33,46 @@ def save_figure(fig: Figure, stem: str | os.PathLike[str],
             fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight")
         paths.append(target)
     return paths
+
+
+@dataclass(frozen=True)
+class FigureJob:
+    """A figure to draw and save: ``make(*args, **kwargs)`` saved as ``stem.<format>``
+    for each format (:func:`save_figure`). ``make`` is a module-level builder (of
+    :mod:`greenloc.reports.figures`), so that a worker process can run the job."""
+
+    make: Callable[..., Figure]
+    args: tuple[Any, ...]
+    stem: Path
+    formats: tuple[str, ...] = ("png", "pdf")
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def __call__(self) -> list[Path]:
+        return save_figure(self.make(*self.args, **self.kwargs), self.stem, self.formats)
+
+
+def save_figures(jobs: Sequence[FigureJob], workers: int = 1) -> list[list[Path]]:
+    """Draw and save every job's figure; return each job's paths, in the jobs' order.
+
+    With ``workers`` > 1, that many worker processes draw them (a figure is drawn from
+    its job alone, so its files are those drawn here, byte for byte); a report of many
+    figures takes a fraction of the time on several cores.
+    """
+    n = min(int(workers), len(jobs))
+    if n <= 1:
+        return [job() for job in jobs]
+    with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn"),
+                             initializer=_ignore_sigint) as pool:
+        return list(pool.map(_save, jobs))
+
+
+def _save(job: FigureJob) -> list[Path]:
+    return job()
+
+
+def _ignore_sigint() -> None:
+    """A drawing worker leaves Ctrl-C to the main process (no traceback of its own)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def slug(text: str) -> str:

@@ -16,41 +16,51 @@ import pandas as pd
 from greenloc.atomic import write_csv, write_text
 from greenloc.records import matched_policy
 from greenloc.reports import checks, figures, paper, positions, stats, text, validation_stats
-from greenloc.reports.files import figure_stem, save_figure, slug
+from greenloc.reports.files import FigureJob, figure_stem, save_figures, slug
 from greenloc.reports.stats import Band, XAxis
+
+Entry = tuple[FigureJob, str, int | None]
+"""A figure of the report: its job, its title and the paper's figure number (or None)."""
 
 
 def _scenario_figures(frame: pd.DataFrame, scenario: str, fig_dir: Path, *, x: XAxis,
-                      bins: int, band: Band, formats: tuple[str, ...]) -> list[str]:
-    """Save Figs 14-19 of one scenario and return their Markdown."""
-    lines = [f"### Scenario {scenario}\n"]
+                      bins: int, band: Band, formats: tuple[str, ...]) -> list[Entry]:
+    """Figs 14-19 of one scenario: each policy's records and what to draw of them."""
+    entries: list[Entry] = []
     sub = frame[frame["scenario"] == scenario]
     for policy in stats.order_policies(list(sub["policy"].unique())):
         if matched_policy(policy) is not None:
             continue  # a timer's dependence is its schedule; it is on the trade-off figure
         name = paper.policy_name(policy)
-        dependence = figures.figure_validation_dependence(sub, policy, scenario, x=x,
-                                                          bins=bins, band=band)
-        error = figures.figure_validation_error(sub, policy, scenario, x=x, bins=bins,
-                                                band=band)
-        for kind, fig, title in (("validation_dependence", dependence,
-                                  f"Oracle sensors dependence, {name}"),
-                                 ("validation_error", error, f"Distance error, {name}")):
-            paths = save_figure(fig, fig_dir / figure_stem(kind, policy, slug(scenario)),
-                                formats)
-            lines += text.figure_entry(f"{title}, scenario {scenario}", paths,
-                                       paper.figure_number(kind, policy))
+        mine = sub[sub["policy"] == policy]
+        for kind, make, title in (
+                ("validation_dependence", figures.figure_validation_dependence,
+                 f"Oracle sensors dependence, {name}"),
+                ("validation_error", figures.figure_validation_error,
+                 f"Distance error, {name}")):
+            job = FigureJob(make, (mine, policy, scenario),
+                            fig_dir / figure_stem(kind, policy, slug(scenario)), formats,
+                            {"x": x, "bins": bins, "band": band})
+            entries.append((job, f"{title}, scenario {scenario}",
+                            paper.figure_number(kind, policy)))
+    return entries
+
+
+def _figure_lines(entries: Sequence[Entry], paths: Sequence[list[Path]]) -> list[str]:
+    """The Markdown of saved figures."""
+    lines: list[str] = []
+    for (_, title, number), saved in zip(entries, paths, strict=True):
+        lines += text.figure_entry(title, saved, number)
     return lines
 
 
-def _energy_section(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
-                    points: tuple[float, ...], window: float, band: Band,
-                    formats: tuple[str, ...]) -> str:
-    """Write the energy tables and trade-off figures and return the energy section, or
-    say why there is none."""
-    problem = checks.energy_problem(frame)
-    if problem is not None:
-        return text.skipped_energy(problem)
+def _energy_tables(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
+                   points: tuple[float, ...], window: float, band: Band,
+                   formats: tuple[str, ...]) -> tuple[pd.DataFrame | None, list[Entry]]:
+    """Write the energy tables; return the energy at the points and the trade-off
+    figures to draw (None and none without energy in the records)."""
+    if checks.energy_problem(frame) is not None:
+        return None, []
     at_points = validation_stats.energy_at_points(frame, points)
     write_csv(out / "energy.csv", at_points)
     tradeoffs = pd.concat(
@@ -58,14 +68,14 @@ def _energy_section(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
          for s in scenarios], ignore_index=True)
     write_csv(out / "energy_tradeoff.csv",
               tradeoffs[["scenario", *[c for c in tradeoffs.columns if c != "scenario"]]])
-    figure_md: list[str] = []
-    for scenario in scenarios:
-        fig = figures.figure_validation_tradeoff(frame, scenario, window=window, band=band)
-        paths = save_figure(fig, out / "figures" / f"energy_tradeoff_{slug(scenario)}", formats)
-        figure_md += text.figure_entry(
-            f"Distance error against energy, per policy, scenario {scenario}", paths)
-    return text.validation_energy_section(validation_stats.validation_energy(frame), at_points,
-                                          figure_md)
+    entries: list[Entry] = [
+        (FigureJob(figures.figure_validation_tradeoff, (frame[frame["scenario"] == scenario],
+                                                        scenario),
+                   out / "figures" / f"energy_tradeoff_{slug(scenario)}", formats,
+                   {"window": window, "band": band}),
+         f"Distance error against energy, per policy, scenario {scenario}", None)
+        for scenario in scenarios]
+    return at_points, entries
 
 
 def _headroom_section(frame: pd.DataFrame, out: Path) -> str:
@@ -96,7 +106,7 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
                             points: Sequence[float] = paper.POINTS,
                             window: float = validation_stats.DEFAULT_WINDOW, x: XAxis = "fraction",
                             bins: int = 20, band: Band = "std",
-                            formats: tuple[str, ...] = ("png", "pdf")) -> Path:
+                            formats: tuple[str, ...] = ("png", "pdf"), workers: int = 1) -> Path:
     """Write the validation report into ``out_dir`` and return the path of report.md.
 
     Files: ``table1.csv``, ``table2.csv``, ``table1.md``, ``table2.md`` (ours beside
@@ -112,7 +122,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     ``figures/fig14_dependence_<policy>_<scenario>.png|pdf`` .. ``fig19_error_...``,
     ``figures/energy_tradeoff_<scenario>.png|pdf`` (with energy) and ``report.md``
     with the tables, the paired test, energy, headroom, the figures and ``notes``.
-    Every file is written atomically; the records are checked first.
+    Every file is written atomically; the records are checked first. ``workers``
+    processes draw the figures (:func:`~greenloc.reports.files.save_figures`).
     """
     checks.check_band(band)
     checks.check_x(x, bins)
@@ -149,18 +160,27 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         use = validation_stats.oracle_use(frame)
         write_csv(out / "oracle_use.csv", use)
         oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
-    energy = _energy_section(frame, out, scenarios, points=pts, window=window, band=band,
-                             formats=formats)
+    energy_at, energy_figures = _energy_tables(frame, out, scenarios, points=pts,
+                                               window=window, band=band, formats=formats)
     headroom = _headroom_section(frame, out)
     duty_cycles = validation_stats.duty_cycle_comparison(frame)
     duty_cycle_md = ""
     if not duty_cycles.empty:
         write_csv(out / "duty_cycles.csv", duty_cycles)
         duty_cycle_md = text.duty_cycle_markdown(duty_cycles)
+    by_scenario = [_scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
+                                     band=band, formats=formats) for scenario in scenarios]
+    entries = [*energy_figures, *(e for part in by_scenario for e in part)]
+    paths = save_figures([job for job, _, _ in entries], workers)
+    saved = dict(zip((id(e) for e in entries), paths, strict=True))
+    energy = text.skipped_energy(checks.energy_problem(frame) or "") if energy_at is None \
+        else text.validation_energy_section(
+            validation_stats.validation_energy(frame), energy_at,
+            _figure_lines(energy_figures, [saved[id(e)] for e in energy_figures]))
     figure_md: list[str] = []
-    for scenario in scenarios:
-        figure_md += _scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
-                                       band=band, formats=formats)
+    for scenario, part in zip(scenarios, by_scenario, strict=True):
+        figure_md += [f"### Scenario {scenario}\n",
+                      *_figure_lines(part, [saved[id(e)] for e in part])]
     report = text.validation_report(
         n_plays=len(frame), counts=validation_stats.run_counts(frame), points=pts, window=window,
         x=x, bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
