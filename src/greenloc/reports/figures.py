@@ -399,7 +399,15 @@ def figure_validation_tradeoff(records: pd.DataFrame, scenario: str, *,
                                x: EnergyAxis = "power_w") -> Figure:
     """Distance error (system output at 100 % of the stream, read as in Table 1) against
     the energy of each run's whole stream, per policy, in ``scenario``."""
-    table = validation_stats.validation_tradeoff(records, scenario, window=window)
+    return figure_tradeoff_table(validation_stats.validation_tradeoff(records, scenario,
+                                                                      window=window),
+                                 scenario, window=window, band=band, x=x)
+
+
+def figure_tradeoff_table(table: pd.DataFrame, scenario: str, *, window: float, band: Band,
+                          x: EnergyAxis = "power_w") -> Figure:
+    """:func:`figure_validation_tradeoff` of the scenario's trade-off table
+    (:func:`~greenloc.reports.validation_stats.validation_tradeoff`), already computed."""
     return figure_energy_tradeoff(
         table, x=x, band=band, title=f"Distance error against energy, scenario {scenario}",
         note=f"SPHERE, scenario {scenario}, {int(table['n_runs'].sum())} runs; error (and room "

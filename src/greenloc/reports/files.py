@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -61,9 +61,25 @@ def save_figures(jobs: Sequence[FigureJob], workers: int = 1) -> list[list[Path]
     n = min(int(workers), len(jobs))
     if n <= 1:
         return [job() for job in jobs]
+    paths: dict[int, list[Path]] = {}
     with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn"),
                              initializer=_ignore_sigint) as pool:
-        return list(pool.map(_save, jobs))
+        pending: dict[Future[list[Path]], int] = {}
+        for index, job in enumerate(jobs):
+            # a bounded number in flight: each job holds its records, pickled until run
+            while len(pending) >= 2 * n:
+                _collect(pending, paths)
+            pending[pool.submit(_save, job)] = index
+        while pending:
+            _collect(pending, paths)
+    return [paths[i] for i in range(len(jobs))]
+
+
+def _collect(pending: dict[Future[list[Path]], int], paths: dict[int, list[Path]]) -> None:
+    """Wait for a job in flight to end and keep its paths."""
+    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+    for future in done:
+        paths[pending.pop(future)] = future.result()
 
 
 def _save(job: FigureJob) -> list[Path]:

@@ -63,18 +63,18 @@ def _energy_tables(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
         return None, []
     at_points = validation_stats.energy_at_points(frame, points)
     write_csv(out / "energy.csv", at_points)
-    tradeoffs = pd.concat(
-        [validation_stats.validation_tradeoff(frame, s, window=window).assign(scenario=s)
-         for s in scenarios], ignore_index=True)
+    by_scenario = {s: validation_stats.validation_tradeoff(frame, s, window=window)
+                   for s in scenarios}
+    tradeoffs = pd.concat([t.assign(scenario=s) for s, t in by_scenario.items()],
+                          ignore_index=True)
     write_csv(out / "energy_tradeoff.csv",
               tradeoffs[["scenario", *[c for c in tradeoffs.columns if c != "scenario"]]])
     entries: list[Entry] = [
-        (FigureJob(figures.figure_validation_tradeoff, (frame[frame["scenario"] == scenario],
-                                                        scenario),
+        (FigureJob(figures.figure_tradeoff_table, (table, scenario),
                    out / "figures" / f"energy_tradeoff_{slug(scenario)}", formats,
                    {"window": window, "band": band}),
          f"Distance error against energy, per policy, scenario {scenario}", None)
-        for scenario in scenarios]
+        for scenario, table in by_scenario.items()]
     return at_points, entries
 
 
