@@ -25,15 +25,13 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import resource
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from bench_sweep import ROOT, _max_rss_mb, _previous_build, _TreeMemory
+from builds import TreeMemory, alternate, builds, max_rss_mb, run_child, verdict_against
 from sphere_data import data_folder
 
 
@@ -55,7 +53,7 @@ def _child(sphere: Path, runs: int, workers: int | None, out: Path) -> None:
 
     n_workers = workers or default_workers()
     base = apply_scenario(ValidationConfig(runs=runs))
-    with _TreeMemory() as memory:
+    with TreeMemory() as memory:
         start = time.perf_counter()
         configs = [scenario_config(name, base) for name in ("A", "B")]
         loaded = load_study(sphere, configs)
@@ -73,24 +71,18 @@ def _child(sphere: Path, runs: int, workers: int | None, out: Path) -> None:
         digest.update(pd.util.hash_pandas_object(frame, index=True).to_numpy().tobytes())
     print(json.dumps({"wall_s": wall_s, "plays": len(records), "workers": n_workers,
                       "hash": digest.hexdigest()[:16],
-                      "main_mb": _max_rss_mb(resource.RUSAGE_SELF),
-                      "worker_mb": _max_rss_mb(resource.RUSAGE_CHILDREN),
+                      "main_mb": max_rss_mb(resource.RUSAGE_SELF),
+                      "worker_mb": max_rss_mb(resource.RUSAGE_CHILDREN),
                       "peak_mb": memory.peak_mb}))
 
 
 def _run(src: Path, sphere: Path, runs: int, workers: int | None,
          tmp: Path) -> dict[str, float]:
     """One study of the build at ``src`` in a fresh interpreter."""
-    env = {**os.environ, "PYTHONPATH": str(src)}
     out = Path(tempfile.mkdtemp(dir=tmp, prefix="sphere-"))
-    command = [sys.executable, __file__, "--child", "--sphere", str(sphere), "--runs",
-               str(runs), "--out", str(out / "sphere")]
-    command += ["--workers", str(workers)] if workers else []
-    done = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
-    if done.returncode != 0:
-        raise SystemExit(f"the study of {src} failed:\n{done.stderr[-2000:]}")
-    result: dict[str, float] = json.loads(done.stdout.strip().splitlines()[-1])
-    return result
+    arguments = ["--sphere", str(sphere), "--runs", str(runs), "--out", str(out / "sphere")]
+    arguments += ["--workers", str(workers)] if workers else []
+    return run_child(__file__, src, arguments, "study")
 
 
 def _line(name: str, r: dict[str, float]) -> str:
@@ -117,29 +109,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     with tempfile.TemporaryDirectory() as folder:
         tmp = Path(folder)
-        builds = {"this": ROOT / "src"}
-        if args.against:
-            builds = {args.against: _previous_build(args.against, tmp / "previous"), **builds}
-        results: dict[str, list[dict[str, float]]] = {name: [] for name in builds}
-        for round_ in range(args.rounds):
-            for name, src in builds.items():
-                result = _run(src, sphere, args.runs, args.workers, tmp)
-                results[name].append(result)
-                print(f"round {round_ + 1}: {_line(name, result)}", flush=True)
-    best = {name: min(runs, key=lambda r: r["wall_s"]) for name, runs in results.items()}
+        best = alternate(builds(args.against, tmp), args.rounds,
+                         lambda src: _run(src, sphere, args.runs, args.workers, tmp), _line)
     this = best["this"]
     print(f"SPHERE study of reproduce: A and B {args.runs} runs, L and S rounded up, both "
           f"methods, {this['workers']:.0f} workers; best of {args.rounds} round(s)")
     for name, result in best.items():
         print(_line(name, result))
-    if args.against:
-        previous = best[args.against]
-        same = previous["hash"] == this["hash"]
-        print(f"against {args.against}: {previous['wall_s'] / this['wall_s']:.2f}x faster; "
-              f"records {'identical' if same else 'DIFFERENT'}")
-        return 0 if same else 1
-    return 0
-
+    return verdict_against(best, args.against)
 
 if __name__ == "__main__":
     sys.exit(main())
