@@ -647,10 +647,12 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
     records of all of them to ``out_dir/records.parquet``. Each method of
     ``compare_methods`` runs the same runs (same seeds: same splits, plays and
     exploration) into ``out_dir/method-<name>``, and the report compares it with the
-    configs' own method. Returns the records and the report's path; ``log``
-    receives one line per camera remap applied. ``loaded`` is the study's data
-    already loaded by :func:`load_study` for these configs (so that a caller can
-    check them before writing anything else).
+    configs' own method. The peers of each training set are fitted once for all of
+    them, into ``out_dir/peers``, and every run of every config and method is one
+    batch on one pool of workers (:func:`run_validations`). Returns the records and
+    the report's path; ``log`` receives one line per camera remap applied. ``loaded``
+    is the study's data already loaded by :func:`load_study` for these configs (so
+    that a caller can check them before writing anything else).
     """
     from greenloc.reports import write_validation_report
 
