@@ -5,7 +5,8 @@ peers: each policy's duty cycle, always-on and always-off; 3 random training
 sequences, 60 s plays of 1 s windows) into a temporary folder with the default
 local process pool, and prints the wall time (data loading, the runs, the
 report), plays per second and peak memory. The data are loaded and windowed
-once, in the parent; every run fits its Control model and shares its inference
+once, in the parent; the peers are fitted once per training set (as ``greenloc
+validate`` does), and every run fits its Control model and shares its inference
 across the policies.
 
 Target: under 2 minutes.
@@ -29,7 +30,7 @@ from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.runner import default_workers
 from greenloc.experiments.validation import (
     load_validation_data,
-    run_validation,
+    run_validations,
     scenario_config,
     validation_notes,
 )
@@ -61,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     load_s = time.perf_counter() - start
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        records = run_validation(config, data, Path(tmp) / "val", workers=workers,
-                                 progress=False)
+        # as `greenloc validate` runs it: the peers fitted once per training set first
+        records = run_validations([(config.scenario, config, Path(tmp) / "val")], data,
+                                  workers=workers, progress=False,
+                                  peers_dir=Path(tmp) / "val" / "peers")[0]
         runs_s = time.perf_counter() - t0
         report_s = 0.0
         if not args.no_report:
@@ -70,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
 
             t1 = time.perf_counter()
             write_validation_report(records, Path(tmp) / "val", config=config.to_dict(),
-                                    notes=validation_notes(records, data, [config]))
+                                    notes=validation_notes(records, data, [config]),
+                                    workers=workers)
             report_s = time.perf_counter() - t1
     wall_s = time.perf_counter() - start
     parent_mb = _max_rss_mb(resource.RUSAGE_SELF)
@@ -84,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         ("workers", str(workers)),
         ("plays", f"{len(records)}"),
         ("data loading", f"{load_s:.1f} s (once)"),
-        ("runs", f"{runs_s:.1f} s ({len(records) / runs_s:.0f} plays per second)"),
+        ("peers' fits and runs", f"{runs_s:.1f} s ({len(records) / runs_s:.0f} plays per "
+                                 "second)"),
         ("report", f"{report_s:.1f} s" if not args.no_report else "skipped"),
         ("wall time", f"{wall_s:.1f} s (target < {TARGET_S:.0f} s: "
                       f"{'PASS' if wall_s < TARGET_S else 'FAIL'})"),
