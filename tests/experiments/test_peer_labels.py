@@ -18,6 +18,7 @@ from greenloc.experiments.peer_labels import (
     fit_study_peers,
     study_fits,
 )
+from greenloc.experiments.peers import fit_peers
 from greenloc.experiments.validation import (
     LEAVE_ONE_OUT,
     ValidationData,
@@ -75,15 +76,18 @@ def test_the_locations_are_those_of_the_runs_windows(data: ValidationData,
     cfg = ValidationConfig(runs=1, seed=5)
     peers = _study_peers(data, [cfg], tmp_path / "peers")
     setup = make_run(data, cfg, 0, peers)
-    fitted_here = make_run(data, cfg, 0)
-    assert setup.peer_locations is not None and fitted_here.peer_locations is not None
+    assert setup.peer_locations is not None
     assert set(setup.peer_locations) == set(PEER_NAMES)
+    train = data.by_name(setup.train_names)
+    # the peers fitted by hand on the run's training set, asked play by play
+    fitted = fit_peers([s.rss_dbm for s in train], [s.labels for s in train],
+                       len(data.locations), seed=cfg.seed)
     for name in PEER_NAMES:
-        ours, theirs = setup.peer_locations[name], fitted_here.peer_locations[name]
-        assert [len(p) for p in ours] == [setup.stream.play(i).n_steps
-                                          for i in range(setup.stream.n_plays)]
-        for a, b in zip(ours, theirs, strict=True):
-            np.testing.assert_array_equal(a, b)
+        ours = setup.peer_locations[name]
+        assert len(ours) == setup.stream.n_plays
+        for i, located in enumerate(ours):
+            np.testing.assert_array_equal(
+                located, fitted.predict(name, setup.stream.play(i).rss_dbm))
 
 
 def test_fits_resume_and_refuse_other_data(data: ValidationData, tmp_path: Path) -> None:

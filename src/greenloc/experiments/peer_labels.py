@@ -22,7 +22,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from greenloc.errors import GreenlocError
-from greenloc.experiments.peers import Peers, fit_peers
+from greenloc.experiments.peers import fit_peers
 from greenloc.experiments.runner import run_tasks
 from greenloc.experiments.store import ResultStore
 from greenloc.home.stream import SequenceStream, StreamSequence
@@ -31,6 +31,7 @@ from greenloc.records import PEER_NAMES
 IntArray = NDArray[np.int64]
 
 _SORT_BY = ["seed", "train", "sequence", "window"]
+_TRAIN_SEP = ","
 
 
 class Recordings(Protocol):
@@ -44,15 +45,6 @@ class Recordings(Protocol):
     def locations(self) -> tuple[str, ...]: ...
 
     def by_name(self, names: Sequence[str]) -> list[StreamSequence]: ...
-_TRAIN_SEP = ","
-
-
-def fit_on(train: Sequence[StreamSequence], n_states: int, seed: int) -> Peers:
-    """The peers fitted on the labelled windows of ``train``, the forest seeded by
-    ``seed`` (the study seed: the same training recordings give the same peers in
-    every run)."""
-    return fit_peers([s.rss_dbm for s in train], [s.labels for s in train], n_states,
-                     seed=seed)
 
 
 @dataclass(frozen=True)
@@ -70,7 +62,9 @@ class PeerFit:
 
     def __call__(self, shared: Recordings) -> pd.DataFrame:
         """Each peer's location per window of the sequences outside the training set."""
-        peers = fit_on(shared.by_name(self.train), len(shared.locations), self.seed)
+        train = shared.by_name(self.train)
+        peers = fit_peers([s.rss_dbm for s in train], [s.labels for s in train],
+                          len(shared.locations), seed=self.seed)
         frames = []
         for s in shared.sequences:
             if s.name in self.train:
@@ -131,15 +125,6 @@ class PeerLabels:
             for name in PEER_NAMES:
                 out[name].append(located[name][info.start:info.stop])
         return out
-
-
-def locate_stream(peers: Peers, stream: SequenceStream) -> dict[str, list[IntArray]]:
-    """Each fitted peer's locations of every play of ``stream`` (one array per play):
-    one call per peer on all the plays' windows."""
-    plays = [stream.play(i) for i in range(stream.n_plays)]
-    ends = np.cumsum([p.n_steps for p in plays])[:-1]
-    windows = np.concatenate([p.rss_dbm for p in plays])
-    return {name: np.split(peers.predict(name, windows), ends) for name in peers.names}
 
 
 def study_fits(training_sets: Iterable[tuple[Sequence[str], int]]) -> list[PeerFit]:

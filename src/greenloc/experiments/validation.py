@@ -42,14 +42,7 @@ from greenloc.experiments.evaluation import (
     room_kinds,
     stream_columns,
 )
-from greenloc.experiments.peer_labels import (
-    PeerLabels,
-    fit_on,
-    fit_study_peers,
-    locate_stream,
-    study_fits,
-)
-from greenloc.experiments.peers import Peers
+from greenloc.experiments.peer_labels import PeerFit, PeerLabels, fit_study_peers, study_fits
 from greenloc.experiments.runner import default_workers, run_task_batches
 from greenloc.experiments.store import ResultStore, input_fingerprint
 from greenloc.hmm import GaussianHMM
@@ -283,28 +276,29 @@ def make_run(data: ValidationData, config: ValidationConfig, run: int,
     start = fit_train(train, n, config)
     stream = SequenceStream(test, config.play_windows, data.coords_m,
                             weak_table=start.weak_table)
-    located = peers.of_stream(train_names, config.seed, stream) if peers is not None \
-        else locate_stream(cached_peers(train, n, config.seed), stream)
+    labels = peers if peers is not None else cached_peers(data, train_names, config.seed)
     return RunSetup(stream, train_names, start.model,
-                    {s.name: fit_in_sample(s, n, config) for s in test}, located)
+                    {s.name: fit_in_sample(s, n, config) for s in test},
+                    labels.of_stream(train_names, config.seed, stream))
 
 
-_PEERS_CACHE: dict[tuple[tuple[int, ...], int, int], tuple[list[StreamSequence], Peers]] = {}
+_PEERS_CACHE: dict[tuple[int, tuple[str, ...], int], tuple[ValidationData, PeerLabels]] = {}
 _PEERS_CACHE_SIZE = 4
 
 
-def cached_peers(train: Sequence[StreamSequence], n_states: int, seed: int) -> Peers:
-    """The peers fitted on ``train`` (:func:`greenloc.experiments.peer_labels.fit_on`),
-    kept for the next runs of this process that train on the same sequence objects
-    (runs called one by one; a study fits each training set once,
-    :func:`fit_study_peers`)."""
-    key = (tuple(id(s) for s in train), n_states, seed)
+def cached_peers(data: ValidationData, train: Sequence[str], seed: int) -> PeerLabels:
+    """The peers fitted on ``train`` of ``data`` as a study's task fits them
+    (:class:`~greenloc.experiments.peer_labels.PeerFit`), kept for the next runs of
+    this process on the same data that train alike (runs called one by one; a study
+    fits each training set once, :func:`fit_study_peers`)."""
+    key = (id(data), tuple(train), seed)
     kept = _PEERS_CACHE.get(key)
     if kept is None:
         if len(_PEERS_CACHE) >= _PEERS_CACHE_SIZE:
             _PEERS_CACHE.pop(next(iter(_PEERS_CACHE)))
-        # the sequences are kept with their peers, so that their ids are not reused
-        kept = _PEERS_CACHE[key] = (list(train), fit_on(train, n_states, seed))
+        # the data are kept with their peers, so that their id is not reused
+        fitted = PeerLabels.from_frame(PeerFit(tuple(train), seed)(data))
+        kept = _PEERS_CACHE[key] = (data, fitted)
     return kept[1]
 
 
@@ -467,18 +461,17 @@ def validation_tasks(config: ValidationConfig, data: ValidationData) -> list[Val
 def run_validation(config: ValidationConfig, data: ValidationData, out_dir: str | Path, *,
                    workers: int | None = None, dask_scheduler: str | None = None,
                    progress: bool = True, extra_config: dict[str, Any] | None = None,
-                   inputs: Mapping[str, str] | None = None,
-                   peers: PeerLabels | None = None) -> pd.DataFrame:
+                   inputs: Mapping[str, str] | None = None) -> pd.DataFrame:
     """Run (or resume) the study into ``out_dir``; write and return ``records.parquet``.
 
     ``inputs`` is the fingerprint of the data files
     (:func:`greenloc.experiments.store.input_fingerprint`): with it, resuming after
-    the files changed is refused. ``peers``: the peers' locations fitted once for the
-    study (:func:`fit_study_peers`); without them each run fits its own.
+    the files changed is refused. Each run fits its own peers (a study fits them once
+    per training set: :func:`run_validations` with ``peers_dir``).
     """
     return run_validations([(config.scenario, config, Path(out_dir))], data, workers=workers,
                            dask_scheduler=dask_scheduler, progress=progress,
-                           extra_config=extra_config, inputs=inputs, peers=peers)[0]
+                           extra_config=extra_config, inputs=inputs)[0]
 
 
 def run_validations(studies: Sequence[tuple[str, ValidationConfig, Path]],
@@ -486,22 +479,22 @@ def run_validations(studies: Sequence[tuple[str, ValidationConfig, Path]],
                     dask_scheduler: str | None = None, progress: bool = True,
                     extra_config: dict[str, Any] | None = None,
                     inputs: Mapping[str, str] | None = None,
-                    peers: PeerLabels | None = None,
                     peers_dir: Path | None = None) -> list[pd.DataFrame]:
     """:func:`run_validation` of several configs on the same data, their runs one batch
     of tasks (one pool of workers: no start-up and no idle worker between them).
 
     ``studies`` holds each config's label (distinct), config and output folder; each
     folder gets its config's ``records.parquet``, and the records are returned in the
-    order of ``studies``. With ``peers_dir`` (and no ``peers``), the peers of every
-    training set of the runs are fitted there first, once each (:func:`fit_study_peers`),
-    after each folder has been checked for resuming.
+    order of ``studies``. With ``peers_dir``, the peers of every training set of the
+    runs are fitted there first, once each (:func:`fit_study_peers`), after each folder
+    has been checked for resuming; without it each run fits its own.
     """
     remaps = {k: v for k, v in sorted(data.remaps.items()) if v}
     stores = [ResultStore(where, {"validation": config.to_dict(), "camera_remaps": remaps,
                                   **(extra_config or {})}, inputs=inputs)
               for _, config, where in studies]
-    if peers is None and peers_dir is not None:
+    peers = None
+    if peers_dir is not None:
         configs = [config for _, config, _ in studies]
         peers = fit_study_peers(
             study_fits(training_sets(data, configs)), data, peers_dir,
