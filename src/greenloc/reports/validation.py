@@ -7,7 +7,7 @@ Markdown) and writes the files; see ``docs/reports.md`` for what each file holds
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -46,21 +46,19 @@ def _scenario_figures(frame: pd.DataFrame, scenario: str, fig_dir: Path, *, x: X
     return entries
 
 
-def _figure_lines(entries: Sequence[Entry], paths: Sequence[list[Path]]) -> list[str]:
-    """The Markdown of saved figures."""
+def _figure_lines(entries: Sequence[Entry], paths: Iterator[list[Path]]) -> list[str]:
+    """The Markdown of saved figures: each entry's paths, the next of ``paths``."""
     lines: list[str] = []
-    for (_, title, number), saved in zip(entries, paths, strict=True):
-        lines += text.figure_entry(title, saved, number)
+    for _, title, number in entries:
+        lines += text.figure_entry(title, next(paths), number)
     return lines
 
 
 def _energy_tables(frame: pd.DataFrame, out: Path, scenarios: Sequence[str], *,
                    points: tuple[float, ...], window: float, band: Band,
-                   formats: tuple[str, ...]) -> tuple[pd.DataFrame | None, list[Entry]]:
-    """Write the energy tables; return the energy at the points and the trade-off
-    figures to draw (None and none without energy in the records)."""
-    if checks.energy_problem(frame) is not None:
-        return None, []
+                   formats: tuple[str, ...]) -> tuple[pd.DataFrame, list[Entry]]:
+    """Write the energy tables of records with energy; return the energy at the points
+    and the trade-off figures to draw."""
     at_points = validation_stats.energy_at_points(frame, points)
     write_csv(out / "energy.csv", at_points)
     by_scenario = {s: validation_stats.validation_tradeoff(frame, s, window=window)
@@ -128,7 +126,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     checks.check_band(band)
     checks.check_x(x, bins)
     frame = checks.prepare_validation(records)
-    if checks.energy_problem(frame) is None:
+    energy_problem = checks.energy_problem(frame)
+    if energy_problem is None:
         checks.check_energy(frame, "validation records")
     pts = checks.check_points(points)
     window = checks.check_window(window)
@@ -160,8 +159,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         use = validation_stats.oracle_use(frame)
         write_csv(out / "oracle_use.csv", use)
         oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
-    energy_at, energy_figures = _energy_tables(frame, out, scenarios, points=pts,
-                                               window=window, band=band, formats=formats)
+    energy_at, energy_figures = (None, []) if energy_problem is not None else _energy_tables(
+        frame, out, scenarios, points=pts, window=window, band=band, formats=formats)
     headroom = _headroom_section(frame, out)
     duty_cycles = validation_stats.duty_cycle_comparison(frame)
     duty_cycle_md = ""
@@ -171,16 +170,14 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     by_scenario = [_scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
                                      band=band, formats=formats) for scenario in scenarios]
     entries = [*energy_figures, *(e for part in by_scenario for e in part)]
-    paths = save_figures([job for job, _, _ in entries], workers)
-    saved = dict(zip((id(e) for e in entries), paths, strict=True))
-    energy = text.skipped_energy(checks.energy_problem(frame) or "") if energy_at is None \
-        else text.validation_energy_section(
-            validation_stats.validation_energy(frame), energy_at,
-            _figure_lines(energy_figures, [saved[id(e)] for e in energy_figures]))
+    saved = iter(save_figures([job for job, _, _ in entries], workers))  # in their order
+    energy_md = _figure_lines(energy_figures, saved)
+    energy = text.skipped_energy(energy_problem) if energy_problem is not None \
+        else text.validation_energy_section(validation_stats.validation_energy(frame),
+                                            energy_at, energy_md)
     figure_md: list[str] = []
     for scenario, part in zip(scenarios, by_scenario, strict=True):
-        figure_md += [f"### Scenario {scenario}\n",
-                      *_figure_lines(part, [saved[id(e)] for e in part])]
+        figure_md += [f"### Scenario {scenario}\n", *_figure_lines(part, saved)]
     report = text.validation_report(
         n_plays=len(frame), counts=validation_stats.run_counts(frame), points=pts, window=window,
         x=x, bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
