@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from greenloc import GaussianHMM, GreenlocError
 
@@ -182,3 +185,54 @@ def test_parameters_are_checked_once_after_a_change(monkeypatch: pytest.MonkeyPa
     model.missing = "hear"  # a setting the check depends on
     with pytest.raises(GreenlocError, match="has no hearprob_"):
         model.predict_proba(X)
+
+
+def _numpy_rules(start: np.ndarray, trans: np.ndarray, means: np.ndarray, stds: np.ndarray,
+                 hear: np.ndarray) -> str | None:
+    """The parameter rules in plain numpy (the reference): the first broken one's words."""
+    for name, p in (("startprob_", start), ("transmat_", trans)):
+        if not (p.min() >= 0.0 and p.max() < np.inf):
+            return f"{name} must hold finite non-negative"
+    if abs(start.sum() - 1.0) > 1e-8:
+        return "startprob_ must sum to 1"
+    row_err = np.abs(trans.sum(axis=1) - 1.0)
+    if row_err.max() > 1e-8:
+        return f"row {int(np.argmax(row_err))} sums to"
+    if np.isinf(means).any():
+        return "means_ must be finite"
+    partial = np.isnan(means) != np.isnan(means[0])
+    if partial.any():
+        return f"column {int(np.flatnonzero(partial.any(axis=0))[0])} is NaN"
+    if not (stds.min() > 0.0 and stds.max() < np.inf):
+        return "stds_ must be finite and positive"
+    used = hear[:, ~np.isnan(means[0])]
+    if used.size and not (used.min() > 0.0 and used.max() < 1.0):
+        return "strictly between 0 and 1"
+    return None
+
+
+_ODD = st.sampled_from([np.nan, np.inf, -np.inf, -0.5, 0.0, 1.0, 2.0, 1e-300])
+
+
+@settings(max_examples=300, deadline=None)
+@given(n=st.integers(1, 5), m=st.integers(1, 4), seed=st.integers(0, 2**32 - 1),
+       spoil=st.lists(st.tuples(st.sampled_from(["start", "trans", "means", "stds", "hear"]),
+                                st.integers(0, 24), _ODD), max_size=3))
+def test_the_compiled_rules_say_what_the_numpy_rules_say(
+        n: int, m: int, seed: int, spoil: list[tuple[str, int, float]]) -> None:
+    rng = np.random.default_rng(seed)
+    params = {"start": rng.dirichlet(np.ones(n)), "trans": rng.dirichlet(np.ones(n), size=n),
+              "means": rng.normal(-60.0, 10.0, (n, m)), "stds": rng.uniform(1.0, 6.0, (n, m)),
+              "hear": rng.uniform(0.05, 0.95, (n, m))}
+    for name, where, value in spoil:
+        flat = params[name].reshape(-1)
+        flat[where % flat.size] = value
+    expected = _numpy_rules(params["start"], params["trans"], params["means"], params["stds"],
+                            params["hear"])
+    if expected is None:
+        GaussianHMM.from_params(params["start"], params["trans"], params["means"],
+                                params["stds"], hearprob=params["hear"])
+        return
+    with pytest.raises(GreenlocError, match=re.escape(expected)):
+        GaussianHMM.from_params(params["start"], params["trans"], params["means"],
+                                params["stds"], hearprob=params["hear"])

@@ -2,17 +2,83 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from greenloc.errors import GreenlocError
+from greenloc.hmm.kernel_cache import kernel
 
 _ROW_TOL = 1e-8
 
 
+# Codes of the value rules (compiled: the model is checked each time an update builds one).
+_OK = 0
+_START_RANGE = 1
+_TRANS_RANGE = 2
+_START_SUM = 3
+_ROW_SUM = 4
+_MEANS_INF = 5
+_MEANS_PARTIAL = 6
+_STDS_RANGE = 7
+
+
+@kernel()
+def _param_problem(startprob, transmat, means, stds):  # pragma: no cover - compiled
+    """(rule code, index) of the first rule the values break, (``_OK``, -1) if none.
+
+    A NaN fails every comparison, so each range rule catches it with the bounds.
+    """
+    for v in startprob:
+        if not (v >= 0.0 and v < np.inf):
+            return _START_RANGE, -1
+    for v in transmat.ravel():
+        if not (v >= 0.0 and v < np.inf):
+            return _TRANS_RANGE, -1
+    if abs(startprob.sum() - 1.0) > _ROW_TOL:
+        return _START_SUM, -1
+    worst, bad = 0.0, -1
+    for i in range(transmat.shape[0]):
+        err = abs(transmat[i].sum() - 1.0)
+        if err > worst:
+            worst, bad = err, i
+    if worst > _ROW_TOL:
+        return _ROW_SUM, bad
+    n_states, n_aps = means.shape
+    for i in range(n_states):
+        for k in range(n_aps):
+            if math.isinf(means[i, k]):
+                return _MEANS_INF, -1
+    for k in range(n_aps):
+        left_out = math.isnan(means[0, k])
+        for i in range(1, n_states):
+            if math.isnan(means[i, k]) != left_out:
+                return _MEANS_PARTIAL, k
+    for v in stds.ravel():
+        if not (v > 0.0 and v < np.inf):
+            return _STDS_RANGE, -1
+    return _OK, -1
+
+
+@kernel()
+def _hearprob_in_range(hearprob, means):  # pragma: no cover - compiled
+    """Whether ``hearprob`` is in (0, 1) in every column ``means`` models."""
+    n_states, n_aps = means.shape
+    for k in range(n_aps if n_states > 0 else 0):
+        if math.isnan(means[0, k]):
+            continue
+        for i in range(n_states):
+            p = hearprob[i, k]
+            if not (p > 0.0 and p < 1.0):  # NaN fails both
+                return False
+    return True
+
+
 def check_params(startprob: NDArray[np.float64], transmat: NDArray[np.float64],
                  means: NDArray[np.float64], stds: NDArray[np.float64]) -> None:
-    """Raise :class:`GreenlocError` unless the four parameters form a valid model."""
+    """Raise :class:`GreenlocError` unless the four parameters (C-contiguous float64
+    arrays) form a valid model."""
     if startprob.ndim != 1 or startprob.shape[0] < 1:
         raise GreenlocError(f"startprob_ must be a non-empty vector, got shape {startprob.shape}")
     n = startprob.shape[0]
@@ -22,28 +88,24 @@ def check_params(startprob: NDArray[np.float64], transmat: NDArray[np.float64],
         raise GreenlocError(f"means_ must be ({n}, n_aps), got {means.shape}")
     if stds.shape != means.shape:
         raise GreenlocError(f"stds_ must have the shape of means_ {means.shape}, got {stds.shape}")
-    # (a NaN fails every comparison below, so min/max catch it with the bounds)
-    for name, p in (("startprob_", startprob), ("transmat_", transmat)):
-        if not (p.min() >= 0.0 and p.max() < np.inf):
-            raise GreenlocError(f"{name} must hold finite non-negative probabilities")
-    if abs(startprob.sum() - 1.0) > _ROW_TOL:
+    code, where = _param_problem(startprob, transmat, means, stds)
+    if code == _OK:
+        return
+    if code in (_START_RANGE, _TRANS_RANGE):
+        name = "startprob_" if code == _START_RANGE else "transmat_"
+        raise GreenlocError(f"{name} must hold finite non-negative probabilities")
+    if code == _START_SUM:
         raise GreenlocError(f"startprob_ must sum to 1, sums to {startprob.sum():.12g}")
-    row_err = np.abs(transmat.sum(axis=1) - 1.0)
-    if row_err.max() > _ROW_TOL:
-        bad = int(np.argmax(row_err))
+    if code == _ROW_SUM:
         raise GreenlocError(
-            f"transmat_ rows must sum to 1; row {bad} sums to {transmat[bad].sum():.12g}")
-    if np.isinf(means).any():
+            f"transmat_ rows must sum to 1; row {where} sums to {transmat[where].sum():.12g}")
+    if code == _MEANS_INF:
         raise GreenlocError("means_ must be finite (NaN marks an AP left out everywhere)")
-    nan = np.isnan(means)
-    partial = nan != nan[0]  # a column NaN in some states and not in the first, or back
-    if partial.any():
-        k = int(np.flatnonzero(partial.any(axis=0))[0])
+    if code == _MEANS_PARTIAL:
         raise GreenlocError(
-            f"means_ column {k} is NaN for some states only; an AP must be modelled in every "
-            "state or in none (give the others a house-wide default)")
-    if not (stds.min() > 0.0 and stds.max() < np.inf):
-        raise GreenlocError("stds_ must be finite and positive")
+            f"means_ column {where} is NaN for some states only; an AP must be modelled in "
+            "every state or in none (give the others a house-wide default)")
+    raise GreenlocError("stds_ must be finite and positive")
 
 
 def check_hearprob(hearprob: NDArray[np.float64], means: NDArray[np.float64]) -> None:
@@ -52,8 +114,7 @@ def check_hearprob(hearprob: NDArray[np.float64], means: NDArray[np.float64]) ->
     if hearprob.shape != means.shape:
         raise GreenlocError(
             f"hearprob_ must have the shape of means_ {means.shape}, got {hearprob.shape}")
-    used = hearprob[:, ~np.isnan(means[0])] if means.shape[0] else hearprob
-    if used.size and not (used.min() > 0.0 and used.max() < 1.0):  # NaN fails both
+    if not _hearprob_in_range(hearprob, means):
         raise GreenlocError("hearprob_ must hold probabilities strictly between 0 and 1 "
                             "(a reading heard or missed must not rule a state out)")
 
