@@ -119,6 +119,15 @@ def check_hearprob(hearprob: NDArray[np.float64], means: NDArray[np.float64]) ->
                             "(a reading heard or missed must not rule a state out)")
 
 
+@kernel()
+def _holds(x, plus_inf, minus_inf, nan):  # pragma: no cover - compiled
+    """Whether the C-contiguous array ``x`` holds any of the values asked about."""
+    for v in x.ravel():
+        if (plus_inf and v == np.inf) or (minus_inf and v == -np.inf) or (nan and v != v):
+            return True
+    return False
+
+
 def as_batch(X: ArrayLike, n_aps: int) -> tuple[NDArray[np.float64], bool]:
     """Return ``X`` as a C-contiguous (B, T, M) float array and whether it was one sequence."""
     x = np.asarray(X, dtype=np.float64)
@@ -131,9 +140,10 @@ def as_batch(X: ArrayLike, n_aps: int) -> tuple[NDArray[np.float64], bool]:
         raise GreenlocError(f"X has {x.shape[2]} APs per step but the model has {n_aps}")
     if x.shape[1] < 1 or x.shape[0] < 1:
         raise GreenlocError(f"X must hold at least one step, got shape {x.shape}")
-    if np.isinf(x).any():
+    x = np.ascontiguousarray(x)
+    if _holds(x, True, True, False):
         raise GreenlocError("X holds inf; use NaN for a reading that is missing")
-    return np.ascontiguousarray(x), single
+    return x, single
 
 
 def check_evidence(evidence: ArrayLike, n_batch: int, n_steps: int,
@@ -146,6 +156,7 @@ def check_evidence(evidence: ArrayLike, n_batch: int, n_steps: int,
         raise GreenlocError(
             f"evidence must have the posteriors' shape, (T, N) or (B, T, N) = "
             f"{(n_batch, n_steps, n_states)}, got {np.shape(evidence)}")
-    if np.isnan(ev).any() or np.isposinf(ev).any():
+    ev = np.ascontiguousarray(ev)
+    if _holds(ev, True, False, True):
         raise GreenlocError("evidence must be log-likelihoods: finite or -inf, never NaN or +inf")
-    return np.ascontiguousarray(ev)
+    return ev

@@ -434,7 +434,7 @@ class GaussianHMM:
 
     @staticmethod
     def _raise_on_impossible(status: IntArray, where: IntArray) -> None:
-        if not status.any():  # STATUS_OK is 0
+        if not np.count_nonzero(status):  # STATUS_OK is 0
             return
         bad = np.flatnonzero(status != _kernels.STATUS_OK)
         b = int(bad[0])

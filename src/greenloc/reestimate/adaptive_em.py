@@ -80,10 +80,11 @@ def _means(settings: AdaptiveSettings, ref: GaussianHMM,
     mu0, var0 = ref.means_, ref.stds_**2
     n, total = stats["mass"], stats["sum"]
     kappa = settings.room_prior
-    resid = np.where(n > 0, total / np.where(n > 0, n, 1.0) - np.nan_to_num(mu0), 0.0)
+    known_mu0 = np.where(np.isnan(mu0), 0.0, mu0)  # (np.nan_to_num: the same, 10 us slower)
+    resid = np.where(n > 0, total / np.where(n > 0, n, 1.0) - known_mu0, 0.0)
     offset = np.zeros(mu0.shape[1])
     if settings.offset_prior is not None:
-        informs = np.nan_to_num(mu0, nan=-np.inf) > settings.offset_min_dbm
+        informs = mu0 > settings.offset_min_dbm  # (False where NaN)
         prec = np.where(informs, n * kappa / (n + kappa) / var0, 0.0)
         typical = 1.0 / var0.mean(axis=0)
         offset = (prec * resid).sum(axis=0) / (prec.sum(axis=0)
