@@ -185,14 +185,19 @@ class GaussianHMM:
         others copied): how an update method builds its result. Giving ``hearprob``
         makes the new model one with ``missing="hear"``."""
         self._require_params()
-        settings = self.settings()
-        if hearprob is not None:
-            settings["missing"] = "hear"
         hear = hearprob if hearprob is not None else self.hearing
-        return GaussianHMM.from_params(
-            self.startprob_, self.transmat_ if transmat is None else transmat,
-            self.means_ if means is None else means, self.stds_ if stds is None else stds,
-            hearprob=hear, **settings)
+        model = GaussianHMM.__new__(GaussianHMM)
+        model.__dict__.update(self.settings())  # validated when this model was made
+        if hearprob is not None:
+            model.missing = "hear"
+        model.startprob_ = self.startprob_
+        model.transmat_ = self.transmat_ if transmat is None else transmat
+        model.means_ = self.means_ if means is None else means
+        model.stds_ = self.stds_ if stds is None else stds
+        if hear is not None:
+            model.hearprob_ = hear
+        model.check()
+        return model
 
     def copy(self) -> GaussianHMM:
         """An independent copy (it shares the read-only parameter arrays: neither model
