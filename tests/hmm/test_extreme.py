@@ -116,3 +116,35 @@ def test_tiny_but_positive_transitions() -> None:
     ref = reference_for(model, X)
     np.testing.assert_allclose(model.predict_proba(X), ref.posteriors, rtol=0, atol=1e-12)
     assert model.score(X) == pytest.approx(ref.loglik, rel=1e-12)
+
+
+def _guarded(model: GaussianHMM, X: np.ndarray, ev: np.ndarray | None = None
+             ) -> tuple[int, np.ndarray]:
+    """The guarded scaled pass alone: its status and posteriors."""
+    from greenloc.hmm import _kernels
+
+    logb = np.ascontiguousarray(model.emission_loglik(X, ev))
+    n_steps, n = logb.shape
+    post, sb = np.empty((n_steps, n)), np.empty((n_steps, n))
+    budget = np.log(_kernels._LOSS_TOLERANCE / _kernels._LOST) - np.log(n_steps * n)
+    _, status, _ = _kernels._fb_guarded_one(
+        logb, model.startprob_, model.transmat_, np.ascontiguousarray(model.transmat_.T), post,
+        sb, np.empty(n_steps), np.empty(n), np.empty(n), np.empty(n), False, budget)
+    return int(status), post
+
+
+def test_the_guarded_pass_runs_on_sparse_models_and_gives_up_where_it_must() -> None:
+    from greenloc.hmm import _kernels
+
+    model = _line(4, 4.0)
+    X, _ = model.sample(8, rng=np.random.default_rng(3))
+    status, post = _guarded(model, X)
+    assert status == _kernels.STATUS_OK
+    np.testing.assert_allclose(post, reference_for(model, X).posteriors, rtol=0, atol=1e-12)
+    # the route 0 -> 1 -> 2 of the regression above underflows: the pass must give up
+    trans = np.array([[0.5, 0.5, 0.0], [0.25, 0.5, 0.25], [0.0, 0.5, 0.5]])
+    peaked = GaussianHMM.from_params(np.full(3, 1 / 3), trans, [[-40.0], [-60.0], [-80.0]],
+                                     [[0.3], [0.3], [0.3]])
+    ev = np.zeros((6, 3))
+    ev[5] = [-np.inf, -np.inf, 0.0]
+    assert _guarded(peaked, np.full((6, 1), -40.0), ev)[0] == _kernels._STATUS_REDO

@@ -6,7 +6,7 @@ emission parameters and evidence, and run the sequences in parallel (one paralle
 region per call); each sequence computes its emission log-likelihoods in the thread
 that runs it, so no (B, T, N) temporary is needed.
 
-Forward-backward has two exact schemes, chosen per call from ``transmat``:
+Forward-backward has three exact schemes, chosen per call from ``transmat``:
 
 * **Scaled** (every transition probability >= ``DENSE_MIN``): probability space,
   each forward and backward vector rescaled to sum 1, with a log-space redo of a
@@ -14,14 +14,22 @@ Forward-backward has two exact schemes, chosen per call from ``transmat``:
   then harmless: every state reaches every other with probability >= ``DENSE_MIN``,
   so the kept entries carry the next step with relative mass >= DENSE_MIN / N while
   a lost one carried < e^-700 / DENSE_MIN, far below rounding.
-* **Log** (some transition is zero or tiny): the forward and backward vectors are
+* **Guarded scaled** (some transition is zero or tiny), tried first: probability
+  space too, the backward pass in the forward's scales, with a bound on what
+  underflow can have lost (:func:`_fb_guarded_one`): from the first forward entry
+  below ``_LOST`` of a state the model allows, a lost route can gain at most 1 / c_t
+  on the kept mass at step t, so the pass gives up when those factors could have
+  made the lost mass more than ``_LOSS_TOLERANCE`` of the sequence's probability,
+  or when any step's mass is below ``_TINY`` (an impossible sequence included).
+* **Log** (what the guarded pass gives up on): the forward and backward vectors are
   kept as logarithms (shifted to a maximum of 0), so that a state whose mass is
   e^-5000 relative to the best one is still represented, which matters when a later
-  hard label can only be reached through it (with sparse transitions the scaled
-  scheme would drop such a route and report possible evidence as impossible). The
-  matrix-vector product is still done in probability space on ``exp(log alpha)``;
-  an entry whose sum falls below ``_THR`` (where terms lost to underflow could
-  matter) is recomputed by a log-sum-exp over its column (row for the backward pass).
+  hard label can only be reached through it (with sparse transitions the plain
+  scaled scheme would drop such a route and report possible evidence as
+  impossible). The matrix-vector product is still done in probability space on
+  ``exp(log alpha)``; an entry whose sum falls below ``_THR`` (where terms lost to
+  underflow could matter) is recomputed by a log-sum-exp over its column (row for
+  the backward pass).
 
 Viterbi runs in log space. A sequence whose evidence is impossible under the model
 (no state path has positive probability) is reported through ``status`` (why) and
@@ -347,6 +355,108 @@ def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb
     return loglik, STATUS_OK, -1
 
 
+# ------------------------------------------------------- guarded scaled scheme
+# A forward entry below this (of a state the model and evidence allow) may lose mass
+# to underflow in the steps after; the mass so lost is then bounded (module notes).
+_LOST = 1e-290
+# Largest share of the sequence's probability the guarded pass may lose to underflow.
+_LOSS_TOLERANCE = 1e-18
+# Smallest non-zero transition for which a product with an entry >= _LOST stays normal.
+_SMALLEST_MOVE = 1e-17
+# A backward entry above this may overflow: the pass is redone in the log scheme.
+_HUGE = 1e280
+_STATUS_REDO = 3  # internal: the guarded pass gave up, run the log scheme
+
+
+@kernel()
+def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work, beta,
+                    beta_new, lost_at_start, budget):  # pragma: no cover - compiled
+    """Scaled forward-backward for sparse transitions; returns (log-likelihood, status,
+    step), the status ``_STATUS_REDO`` when the pass may have lost mass that matters
+    (then the log scheme runs instead) or when a sequence has no path.
+
+    Forward: alpha_t sums to 1 and ``scale[t]`` holds its normaliser c_t. Once an
+    entry of a state the model allows falls below ``_LOST`` (``lost``), mass may be
+    lost to underflow: at most (T N _LOST) of the sequence's probability at that step,
+    and a lost route can gain at most a factor 1 / c_t on the kept ones at each later
+    step (its transition and its max-shifted emission are <= 1), so the pass gives up
+    when the sum of -log c_t since then exceeds ``budget``. Backward in the forward's
+    scales (beta_t = A (sb_{t+1} beta_{t+1}) / c_{t+1}, so that sum_i alpha_t beta_t =
+    1): mass lost there is weighted by alpha and carried unamplified, < 1e-300.
+    """
+    n_steps, n_states = logb.shape
+    loglik = 0.0
+    lost = lost_at_start
+    spent = 0.0
+    for t in range(n_steps):
+        lb = logb[t]
+        sb_t = sb[t]
+        alpha_t = post[t]
+        m = -np.inf
+        for j in range(n_states):
+            if lb[j] > m:
+                m = lb[j]
+        if m == -np.inf:
+            return -np.inf, _STATUS_REDO, t
+        for j in range(n_states):
+            sb_t[j] = math.exp(lb[j] - m)
+        if t == 0:
+            for j in range(n_states):
+                work[j] = startprob[j]
+        else:
+            _predict(post[t - 1], transmat, work)
+        c = 0.0
+        for j in range(n_states):
+            v = work[j] * sb_t[j]
+            alpha_t[j] = v
+            c += v
+        if not c > _TINY:
+            return -np.inf, _STATUS_REDO, t
+        if lost:
+            spent -= math.log(c)
+            if spent > budget:
+                return -np.inf, _STATUS_REDO, t
+        inv = 1.0 / c
+        for j in range(n_states):
+            a = alpha_t[j] * inv
+            alpha_t[j] = a
+            if a < _LOST and work[j] > 0.0 and lb[j] > -np.inf:
+                lost = True
+        scale[t] = c
+        loglik += math.log(c) + m
+    for j in range(n_states):
+        beta[j] = 1.0
+    for t in range(n_steps - 1, -1, -1):
+        if t < n_steps - 1:
+            sb_next = sb[t + 1]
+            for j in range(n_states):
+                work[j] = sb_next[j] * beta[j]
+            for i in range(n_states):
+                beta_new[i] = 0.0
+            for j in range(n_states):
+                w = work[j]
+                col = transmat_t[j]
+                for i in range(n_states):
+                    beta_new[i] += col[i] * w
+            inv = 1.0 / scale[t + 1]
+            for i in range(n_states):
+                b = beta_new[i] * inv
+                if b > _HUGE:
+                    return -np.inf, _STATUS_REDO, t
+                beta[i] = b
+        row = post[t]  # alpha_t, becomes the posterior
+        p = 0.0
+        for i in range(n_states):
+            v = row[i] * beta[i]
+            work[i] = v
+            p += v
+        if not p > _TINY:
+            return -np.inf, _STATUS_REDO, t
+        for i in range(n_states):
+            row[i] = work[i] / p  # a division: a single surviving state gets exactly 1
+    return loglik, STATUS_OK, -1
+
+
 # ---------------------------------------------------------------------- log scheme
 @kernel(inline="always")
 def _log_forward_step(logb_t, prev, first, log_start, transmat, log_transmat_t, la_t, pvec,
@@ -484,8 +594,17 @@ def _transpose(a):  # pragma: no cover - compiled
 
 
 @kernel()
+def _has_tiny_move(transmat):  # pragma: no cover - compiled
+    """Whether some transition is positive but below ``_SMALLEST_MOVE``."""
+    for v in transmat.ravel():
+        if 0.0 < v < _SMALLEST_MOVE:
+            return True
+    return False
+
+
+@kernel()
 def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
-                 transmat_t, log_start, log_transmat, log_transmat_t, dense,
+                 transmat_t, log_start, log_transmat, log_transmat_t, dense, tiny_moves,
                  post_b):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
     n_states = mu.shape[1]
@@ -503,6 +622,13 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
         sb = np.empty((n_steps, n_states))
         return _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post_b, sb,
                               work, work2, beta, beta_new)
+    sb = np.empty((n_steps, n_states))
+    scale = np.empty(n_steps)
+    budget = math.log(_LOSS_TOLERANCE / _LOST) - math.log(n_steps * n_states)
+    ll, st, where = _fb_guarded_one(logb, startprob, transmat, transmat_t, post_b, sb, scale,
+                                    work, beta, beta_new, tiny_moves, budget)
+    if st != _STATUS_REDO:
+        return ll, st, where
     return _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t,
                        post_b, work, work2, work3, beta, beta_new)
 
@@ -514,10 +640,11 @@ def _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, logli
     has_evidence = evidence.shape[0] > 0
     transmat_t, log_start, log_transmat, log_transmat_t, dense = _transition_tables(startprob,
                                                                                     transmat)
+    tiny_moves = _has_tiny_move(transmat)
     for b in range(lo, hi):
         ll, st, where = _fb_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                      startprob, transmat, transmat_t, log_start, log_transmat,
-                                     log_transmat_t, dense, post[b])
+                                     log_transmat_t, dense, tiny_moves, post[b])
         loglik[b] = ll
         status[b] = st
         fail_step[b] = where
