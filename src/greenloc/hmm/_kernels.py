@@ -195,18 +195,28 @@ def _logsumexp_sum(a, b):  # pragma: no cover - compiled
     return m + math.log(s)
 
 
+@kernel(inline="always")
+def _shifted_exp(logv, out):  # pragma: no cover - compiled
+    """out = exp(logv - m) with m = max(logv) (in place allowed); returns m (-inf, out
+    unset, when every entry is -inf)."""
+    m = -np.inf
+    for j in range(logv.shape[0]):
+        if logv[j] > m:
+            m = logv[j]
+    if m == -np.inf:
+        return m
+    for j in range(logv.shape[0]):
+        out[j] = math.exp(logv[j] - m)
+    return m
+
+
 @kernel()
 def _normalise_from_logs(logv, out):  # pragma: no cover - compiled
     """out = exp(logv) / sum(exp(logv)) (in place allowed); False when all are -inf."""
-    m = -np.inf
-    for i in range(logv.shape[0]):
-        if logv[i] > m:
-            m = logv[i]
-    if m == -np.inf:
+    if _shifted_exp(logv, out) == -np.inf:
         return False
     s = 0.0
     for i in range(logv.shape[0]):
-        out[i] = math.exp(logv[i] - m)
         s += out[i]
     for i in range(logv.shape[0]):
         out[i] /= s  # a division, so that a single surviving state gets exactly 1
@@ -227,17 +237,37 @@ def _all_minus_inf(v):  # pragma: no cover - compiled
 
 
 @kernel(inline="always")
-def _predict(prev, transmat, out):  # pragma: no cover - compiled
-    """out = prev @ transmat, summed over i in order (state loop contiguous)."""
+def _combine(rows, weights, out):  # pragma: no cover - compiled
+    """out = sum_k weights[k] rows[k], summed over k in order (the inner loop contiguous):
+    ``prev @ transmat`` from ``transmat``, ``transmat @ v`` from its transpose."""
     n_states = out.shape[0]
-    for j in range(n_states):
-        out[j] = 0.0
-    # (no test for a == 0: a branch here stops the loop from vectorising)
     for i in range(n_states):
-        a = prev[i]
-        row = transmat[i]
-        for j in range(n_states):
-            out[j] += a * row[j]
+        out[i] = 0.0
+    # (no test for a zero weight: a branch here stops the loop from vectorising)
+    for k in range(n_states):
+        w = weights[k]
+        row = rows[k]
+        for i in range(n_states):
+            out[i] += row[i] * w
+
+
+@kernel(inline="always")
+def _multiply(a, b, out):  # pragma: no cover - compiled
+    """out = a * b elementwise; returns its sum, summed in order."""
+    total = 0.0
+    for i in range(out.shape[0]):
+        v = a[i] * b[i]
+        out[i] = v
+        total += v
+    return total
+
+
+@kernel(inline="always")
+def _backward_product(sb_next, beta, transmat_t, work, out):  # pragma: no cover - compiled
+    """out = transmat @ (sb_next * beta)."""
+    for j in range(work.shape[0]):
+        work[j] = sb_next[j] * beta[j]
+    _combine(transmat_t, work, out)
 
 
 # ------------------------------------------------------------------- scaled scheme
@@ -246,24 +276,15 @@ def _scaled_forward_step(logb_t, prev, first, startprob, transmat, alpha_t, sb_t
                          work2):  # pragma: no cover - compiled
     """alpha_t (sum 1) from alpha_{t-1}; sb_t = exp(logb_t - max). Returns (log scale, status)."""
     n_states = logb_t.shape[0]
-    m = -np.inf
-    for j in range(n_states):
-        if logb_t[j] > m:
-            m = logb_t[j]
+    m = _shifted_exp(logb_t, sb_t)
     if m == -np.inf:
         return -np.inf, STATUS_NO_STATE
-    for j in range(n_states):
-        sb_t[j] = math.exp(logb_t[j] - m)
     if first:
         for j in range(n_states):
             work[j] = startprob[j]
     else:
-        _predict(prev, transmat, work)
-    c = 0.0
-    for j in range(n_states):
-        v = work[j] * sb_t[j]
-        alpha_t[j] = v
-        c += v
+        _combine(transmat, prev, work)
+    c = _multiply(work, sb_t, alpha_t)
     if c > _TINY:
         inv = 1.0 / c
         for j in range(n_states):
@@ -282,11 +303,7 @@ def _scaled_forward_step(logb_t, prev, first, startprob, transmat, alpha_t, sb_t
 def _scaled_posterior_row(row, beta, work2):  # pragma: no cover - compiled
     """row (alpha_t) <- alpha_t * beta_t normalised; False when the product is all zero."""
     n_states = row.shape[0]
-    s = 0.0
-    for j in range(n_states):
-        v = row[j] * beta[j]
-        work2[j] = v
-        s += v
+    s = _multiply(row, beta, work2)
     if s > _TINY:
         for j in range(n_states):
             row[j] = work2[j] / s  # a division: a single surviving state gets exactly 1
@@ -318,17 +335,7 @@ def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb
     if not _scaled_posterior_row(post[n_steps - 1], beta, work2):
         return -np.inf, STATUS_UNREACHABLE, n_steps - 1
     for t in range(n_steps - 2, -1, -1):
-        sb_next = sb[t + 1]
-        for j in range(n_states):
-            work[j] = sb_next[j] * beta[j]
-        # beta_new = transmat @ work, summed over j in order (state loop contiguous)
-        for i in range(n_states):
-            beta_new[i] = 0.0
-        for j in range(n_states):
-            w = work[j]
-            col = transmat_t[j]
-            for i in range(n_states):
-                beta_new[i] += col[i] * w
+        _backward_product(sb[t + 1], beta, transmat_t, work, beta_new)
         s = 0.0
         for i in range(n_states):
             s += beta_new[i]
@@ -392,24 +399,15 @@ def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work
         lb = logb[t]
         sb_t = sb[t]
         alpha_t = post[t]
-        m = -np.inf
-        for j in range(n_states):
-            if lb[j] > m:
-                m = lb[j]
+        m = _shifted_exp(lb, sb_t)
         if m == -np.inf:
             return -np.inf, _STATUS_REDO, t
-        for j in range(n_states):
-            sb_t[j] = math.exp(lb[j] - m)
         if t == 0:
             for j in range(n_states):
                 work[j] = startprob[j]
         else:
-            _predict(post[t - 1], transmat, work)
-        c = 0.0
-        for j in range(n_states):
-            v = work[j] * sb_t[j]
-            alpha_t[j] = v
-            c += v
+            _combine(transmat, post[t - 1], work)
+        c = _multiply(work, sb_t, alpha_t)
         if not c > _TINY:
             return -np.inf, _STATUS_REDO, t
         if lost:
@@ -428,16 +426,7 @@ def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work
         beta[j] = 1.0
     for t in range(n_steps - 1, -1, -1):
         if t < n_steps - 1:
-            sb_next = sb[t + 1]
-            for j in range(n_states):
-                work[j] = sb_next[j] * beta[j]
-            for i in range(n_states):
-                beta_new[i] = 0.0
-            for j in range(n_states):
-                w = work[j]
-                col = transmat_t[j]
-                for i in range(n_states):
-                    beta_new[i] += col[i] * w
+            _backward_product(sb[t + 1], beta, transmat_t, work, beta_new)
             inv = 1.0 / scale[t + 1]
             for i in range(n_states):
                 b = beta_new[i] * inv
@@ -445,11 +434,7 @@ def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work
                     return -np.inf, _STATUS_REDO, t
                 beta[i] = b
         row = post[t]  # alpha_t, becomes the posterior
-        p = 0.0
-        for i in range(n_states):
-            v = row[i] * beta[i]
-            work[i] = v
-            p += v
+        p = _multiply(row, beta, work)
         if not p > _TINY:
             return -np.inf, _STATUS_REDO, t
         for i in range(n_states):
@@ -471,7 +456,7 @@ def _log_forward_step(logb_t, prev, first, log_start, transmat, log_transmat_t, 
     else:
         for i in range(n_states):
             pvec[i] = math.exp(prev[i])
-        _predict(pvec, transmat, work)
+        _combine(transmat, pvec, work)
         for j in range(n_states):
             lb = logb_t[j]
             if lb == -np.inf:
@@ -537,13 +522,7 @@ def _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transma
         for j in range(n_states):
             vbuf[j] -= vmax
             qbuf[j] = math.exp(vbuf[j])
-        for i in range(n_states):
-            acc[i] = 0.0
-        for j in range(n_states):
-            q = qbuf[j]
-            col = transmat_t[j]
-            for i in range(n_states):
-                acc[i] += col[i] * q
+        _combine(transmat_t, qbuf, acc)
         mx = -np.inf
         for i in range(n_states):
             if la[i] == -np.inf:
