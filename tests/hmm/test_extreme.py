@@ -126,10 +126,9 @@ def _guarded(model: GaussianHMM, X: np.ndarray, ev: np.ndarray | None = None
     logb = np.ascontiguousarray(model.emission_loglik(X, ev))
     n_steps, n = logb.shape
     post, sb = np.empty((n_steps, n)), np.empty((n_steps, n))
-    budget = np.log(_kernels._LOSS_TOLERANCE / _kernels._LOST) - np.log(n_steps * n)
     _, status, _ = _kernels._fb_guarded_one(
         logb, model.startprob_, model.transmat_, np.ascontiguousarray(model.transmat_.T), post,
-        sb, np.empty(n_steps), np.empty(n), np.empty(n), np.empty(n), False, budget)
+        sb, np.empty(n_steps), np.empty(n), np.empty(n), np.empty(n))
     return int(status), post
 
 

@@ -14,22 +14,22 @@ Forward-backward has three exact schemes, chosen per call from ``transmat``:
   then harmless: every state reaches every other with probability >= ``DENSE_MIN``,
   so the kept entries carry the next step with relative mass >= DENSE_MIN / N while
   a lost one carried < e^-700 / DENSE_MIN, far below rounding.
-* **Guarded scaled** (some transition is zero or tiny), tried first: probability
-  space too, the backward pass in the forward's scales, with a bound on what
-  underflow can have lost (:func:`_fb_guarded_one`): from the first forward entry
-  below ``_LOST`` of a state the model allows, a lost route can gain at most 1 / c_t
-  on the kept mass at step t, so the pass gives up when those factors could have
-  made the lost mass more than ``_LOSS_TOLERANCE`` of the sequence's probability,
-  or when any step's mass is below ``_TINY`` (an impossible sequence included).
-* **Log** (what the guarded pass gives up on): the forward and backward vectors are
-  kept as logarithms (shifted to a maximum of 0), so that a state whose mass is
-  e^-5000 relative to the best one is still represented, which matters when a later
-  hard label can only be reached through it (with sparse transitions the plain
-  scaled scheme would drop such a route and report possible evidence as
-  impossible). The matrix-vector product is still done in probability space on
-  ``exp(log alpha)``; an entry whose sum falls below ``_THR`` (where terms lost to
-  underflow could matter) is recomputed by a log-sum-exp over its column (row for
-  the backward pass).
+* **Guarded scaled** (some transition is zero, none positive below ``_SMALLEST_MOVE``),
+  tried first: probability space too, the backward pass in the forward's scales,
+  with a bound on what underflow can have lost (:func:`_fb_guarded_one`): each
+  forward value below ``_LOST`` of a state the model allows counts as lost, and what
+  is lost can gain at most 1 / c_t on the kept mass at each later step t, so the pass
+  gives up when the lost share could exceed 1e-18 of the sequence's probability, or
+  when any step's mass is below ``_TINY`` (an impossible sequence included).
+* **Log** (what the guarded pass gives up on, and tiny positive transitions): the
+  forward and backward vectors are kept as logarithms (shifted to a maximum of 0), so
+  that a state whose mass is e^-5000 relative to the best one is still represented,
+  which matters when a later hard label can only be reached through it (with sparse
+  transitions the plain scaled scheme would drop such a route and report possible
+  evidence as impossible). The matrix-vector product is still done in probability
+  space on ``exp(log alpha)``; an entry whose sum falls below ``_THR`` (where terms
+  lost to underflow could matter) is recomputed by a log-sum-exp over its column (row
+  for the backward pass).
 
 Viterbi runs in log space. A sequence whose evidence is impossible under the model
 (no state path has positive probability) is reported through ``status`` (why) and
@@ -363,38 +363,52 @@ def _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post, sb
 
 
 # ------------------------------------------------------- guarded scaled scheme
-# A forward entry below this (of a state the model and evidence allow) may lose mass
-# to underflow in the steps after; the mass so lost is then bounded (module notes).
+# A forward value below this (of a state the model and evidence allow) may have lost
+# accuracy to underflow, at most its own size; the guarded pass counts it as lost.
 _LOST = 1e-290
 # Largest share of the sequence's probability the guarded pass may lose to underflow.
-_LOSS_TOLERANCE = 1e-18
-# Smallest non-zero transition for which a product with an entry >= _LOST stays normal.
+_LOG_LOSS_TOLERANCE = math.log(1e-18)
+# Below this a non-zero transition times a forward entry >= _LOST may leave the normal
+# range: the guarded pass is not tried.
 _SMALLEST_MOVE = 1e-17
 # A backward entry above this may overflow: the pass is redone in the log scheme.
 _HUGE = 1e280
 _STATUS_REDO = 3  # internal: the guarded pass gave up, run the log scheme
 
 
+@kernel(inline="always")
+def _log_add(a, b):  # pragma: no cover - compiled
+    """log(exp(a) + exp(b)), either of them -inf allowed."""
+    if a == -np.inf:
+        return b
+    if b == -np.inf:
+        return a
+    m = max(a, b)
+    return m + math.log(math.exp(a - m) + math.exp(b - m))
+
+
 @kernel()
 def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work, beta,
-                    beta_new, lost_at_start, budget):  # pragma: no cover - compiled
+                    beta_new):  # pragma: no cover - compiled
     """Scaled forward-backward for sparse transitions; returns (log-likelihood, status,
     step), the status ``_STATUS_REDO`` when the pass may have lost mass that matters
     (then the log scheme runs instead) or when a sequence has no path.
 
-    Forward: alpha_t sums to 1 and ``scale[t]`` holds its normaliser c_t. Once an
-    entry of a state the model allows falls below ``_LOST`` (``lost``), mass may be
-    lost to underflow: at most (T N _LOST) of the sequence's probability at that step,
-    and a lost route can gain at most a factor 1 / c_t on the kept ones at each later
-    step (its transition and its max-shifted emission are <= 1), so the pass gives up
-    when the sum of -log c_t since then exceeds ``budget``. Backward in the forward's
-    scales (beta_t = A (sb_{t+1} beta_{t+1}) / c_{t+1}, so that sum_i alpha_t beta_t =
-    1): mass lost there is weighted by alpha and carried unamplified, < 1e-300.
+    Forward: alpha_t sums to 1 and ``scale[t]`` holds its normaliser c_t. A value
+    ``v_j = (alpha_{t-1} A)_j b_t(j) / max b_t`` of a state the model allows that is
+    below ``_LOST`` may have lost accuracy to underflow (its terms ``alpha_{t-1}(i)
+    A_ij`` stay normal while alpha_{t-1}(i) >= _LOST, the transitions being >=
+    ``_SMALLEST_MOVE``), at most its size. The share of alpha_t that underflow may have
+    lost, L_t, is then at most (L_{t-1} + n_t _LOST) / c_t, with n_t such values at step
+    t: a lost route gains at most 1 / c_t on the kept mass (its transition and its
+    max-shifted emission are <= 1). The pass gives up once L_t could exceed 1e-18. The
+    backward pass runs in the forward's scales (beta_t = A (b_{t+1} beta_{t+1}) /
+    c_{t+1}, so that sum_i alpha_t(i) beta_t(i) = 1): what underflow loses there is
+    weighted by alpha and carried unamplified, below T N 2.3e-308 / 1e-280.
     """
     n_steps, n_states = logb.shape
     loglik = 0.0
-    lost = lost_at_start
-    spent = 0.0
+    log_lost = -np.inf  # log L_t
     for t in range(n_steps):
         lb = logb[t]
         sb_t = sb[t]
@@ -410,16 +424,19 @@ def _fb_guarded_one(logb, startprob, transmat, transmat_t, post, sb, scale, work
         c = _multiply(work, sb_t, alpha_t)
         if not c > _TINY:
             return -np.inf, _STATUS_REDO, t
-        if lost:
-            spent -= math.log(c)
-            if spent > budget:
+        small = 0
+        for j in range(n_states):
+            if alpha_t[j] < _LOST and work[j] > 0.0 and lb[j] > -np.inf:
+                small += 1
+        if small > 0:
+            log_lost = _log_add(log_lost, math.log(small * _LOST))
+        if log_lost > -np.inf:
+            log_lost -= math.log(c)
+            if log_lost > _LOG_LOSS_TOLERANCE:
                 return -np.inf, _STATUS_REDO, t
         inv = 1.0 / c
         for j in range(n_states):
-            a = alpha_t[j] * inv
-            alpha_t[j] = a
-            if a < _LOST and work[j] > 0.0 and lb[j] > -np.inf:
-                lost = True
+            alpha_t[j] *= inv
         scale[t] = c
         loglik += math.log(c) + m
     for j in range(n_states):
@@ -601,13 +618,13 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
         sb = np.empty((n_steps, n_states))
         return _fb_scaled_one(logb, startprob, transmat, transmat_t, log_transmat, post_b, sb,
                               work, work2, beta, beta_new)
-    sb = np.empty((n_steps, n_states))
-    scale = np.empty(n_steps)
-    budget = math.log(_LOSS_TOLERANCE / _LOST) - math.log(n_steps * n_states)
-    ll, st, where = _fb_guarded_one(logb, startprob, transmat, transmat_t, post_b, sb, scale,
-                                    work, beta, beta_new, tiny_moves, budget)
-    if st != _STATUS_REDO:
-        return ll, st, where
+    if not tiny_moves:
+        sb = np.empty((n_steps, n_states))
+        scale = np.empty(n_steps)
+        ll, st, where = _fb_guarded_one(logb, startprob, transmat, transmat_t, post_b, sb,
+                                        scale, work, beta, beta_new)
+        if st != _STATUS_REDO:
+            return ll, st, where
     return _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t,
                        post_b, work, work2, work3, beta, beta_new)
 
