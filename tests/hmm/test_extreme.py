@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from greenloc import GaussianHMM
 
@@ -147,3 +149,54 @@ def test_the_guarded_pass_runs_on_sparse_models_and_gives_up_where_it_must() -> 
     ev = np.zeros((6, 3))
     ev[5] = [-np.inf, -np.inf, 0.0]
     assert _guarded(peaked, np.full((6, 1), -40.0), ev)[0] == _kernels._STATUS_REDO
+
+
+def _log_space_posteriors(model: GaussianHMM, X: np.ndarray, ev: np.ndarray) -> np.ndarray:
+    """Forward-backward in log space with scipy, independent of the kernels (the
+    emission term from scipy's normal log-density)."""
+    from scipy.special import logsumexp
+    from scipy.stats import norm
+
+    heard = ~np.isnan(X)
+    terms = norm.logpdf(X[:, None, :], model.means_[None], model.stds_[None])
+    logb = np.where(heard[:, None, :], terms, 0.0).sum(axis=2) + ev
+    with np.errstate(divide="ignore"):
+        log_a, log_start = np.log(model.transmat_), np.log(model.startprob_)
+    n_steps = X.shape[0]
+    la = np.empty_like(logb)
+    lb = np.zeros_like(logb)
+    la[0] = log_start + logb[0]
+    for t in range(1, n_steps):
+        la[t] = logsumexp(la[t - 1][:, None] + log_a, axis=0) + logb[t]
+    for t in range(n_steps - 2, -1, -1):
+        lb[t] = logsumexp(log_a + (logb[t + 1] + lb[t + 1])[None, :], axis=1)
+    g = la + lb
+    g -= g.max(axis=1, keepdims=True)
+    p = np.exp(g)
+    return np.asarray(p / p.sum(axis=1, keepdims=True))
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 12), n_steps=st.integers(1, 300),
+       log_std=st.floats(-2.0, 1.0), pins=st.integers(0, 4))
+def test_sparse_models_with_peaked_emissions_match_log_space(seed: int, n: int, n_steps: int,
+                                                             log_std: float,
+                                                             pins: int) -> None:
+    """Whichever scheme the engine takes on a sparse model (the guarded scaled pass or
+    the log scheme it gives up to), the posteriors are those of log space."""
+    rng = np.random.default_rng(seed)
+    trans = rng.random((n, n)) * (rng.random((n, n)) < 0.4)
+    trans[np.arange(n), np.arange(n)] += 0.2
+    trans /= trans.sum(axis=1, keepdims=True)
+    n_aps = 3
+    model = GaussianHMM.from_params(np.full(n, 1.0 / n), trans,
+                                    rng.normal(-65.0, 15.0, (n, n_aps)),
+                                    np.full((n, n_aps), 10.0**log_std))
+    X, states = model.sample(n_steps, rng=rng)
+    X[rng.random(X.shape) < 0.2] = np.nan
+    ev = np.zeros((n_steps, n))
+    for t in rng.choice(n_steps, size=min(pins, n_steps), replace=False):
+        ev[t] = -np.inf
+        ev[t, states[t]] = 0.0  # a true label: always possible
+    np.testing.assert_allclose(model.predict_proba(X, ev), _log_space_posteriors(model, X, ev),
+                               rtol=0, atol=1e-9)
