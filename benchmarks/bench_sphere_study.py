@@ -24,14 +24,20 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
-import resource
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from builds import TreeMemory, alternate, builds, max_rss_mb, run_child, verdict_against
+from builds import (
+    TreeMemory,
+    alternate,
+    builds,
+    footprint,
+    print_child_result,
+    run_child,
+    verdict_against,
+)
 from sphere_data import data_folder
 
 
@@ -69,11 +75,7 @@ def _child(sphere: Path, runs: int, workers: int | None, out: Path) -> None:
         digest.update(path.relative_to(out).as_posix().encode())
         frame = pd.read_parquet(path)
         digest.update(pd.util.hash_pandas_object(frame, index=True).to_numpy().tobytes())
-    print(json.dumps({"wall_s": wall_s, "plays": len(records), "workers": n_workers,
-                      "hash": digest.hexdigest()[:16],
-                      "main_mb": max_rss_mb(resource.RUSAGE_SELF),
-                      "worker_mb": max_rss_mb(resource.RUSAGE_CHILDREN),
-                      "peak_mb": memory.peak_mb}))
+    print_child_result(wall_s, len(records), n_workers, digest.hexdigest()[:16], memory)
 
 
 def _run(src: Path, sphere: Path, runs: int, workers: int | None,
@@ -87,9 +89,7 @@ def _run(src: Path, sphere: Path, runs: int, workers: int | None,
 
 def _line(name: str, r: dict[str, float]) -> str:
     return (f"{name:<9} {r['wall_s']:7.1f} s, {r['plays'] / r['wall_s']:6.0f} plays/s "
-            f"(adaptive method's; the paper's as many again), memory {r['peak_mb']:5.0f} MB "
-            f"at once (peaks: main {r['main_mb']:.0f}, largest worker {r['worker_mb']:.0f}), "
-            f"records {r['hash']}")
+            f"(adaptive method's; the paper's as many again), {footprint(r)}")
 
 
 def main(argv: list[str] | None = None) -> int:

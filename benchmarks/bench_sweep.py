@@ -22,15 +22,21 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import os
-import resource
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from builds import TreeMemory, alternate, builds, max_rss_mb, run_child, verdict_against
+from builds import (
+    TreeMemory,
+    alternate,
+    builds,
+    footprint,
+    print_child_result,
+    run_child,
+    verdict_against,
+)
 
 TARGET_S = 60.0
 TARGET_MB = 1024.0
@@ -52,11 +58,7 @@ def _child(layouts: int, plays: int, workers: int | None, out: Path) -> None:
         wall_s = time.perf_counter() - start
     digest = hashlib.sha256(
         pd.util.hash_pandas_object(records, index=True).to_numpy().tobytes()).hexdigest()
-    print(json.dumps({"wall_s": wall_s, "plays": len(records), "workers": n_workers,
-                      "hash": digest[:16],
-                      "main_mb": max_rss_mb(resource.RUSAGE_SELF),
-                      "worker_mb": max_rss_mb(resource.RUSAGE_CHILDREN),
-                      "peak_mb": memory.peak_mb}))
+    print_child_result(wall_s, len(records), n_workers, digest[:16], memory)
 
 
 def _run(src: Path, layouts: int, workers: int | None, tmp: Path, cold: bool,
@@ -73,9 +75,7 @@ def _run(src: Path, layouts: int, workers: int | None, tmp: Path, cold: bool,
 
 def _line(name: str, r: dict[str, float]) -> str:
     return (f"{name:<9} {r['wall_s']:7.1f} s ({r['process_s']:.1f} s with start-up), "
-            f"{r['plays'] / r['wall_s']:6.0f} plays/s, memory {r['peak_mb']:5.0f} MB at once "
-            f"(peaks: main {r['main_mb']:.0f}, largest worker {r['worker_mb']:.0f}), "
-            f"records {r['hash']}")
+            f"{r['plays'] / r['wall_s']:6.0f} plays/s, {footprint(r)}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from builds import max_rss_mb
 from greenloc.experiments.config import ValidationConfig
 from greenloc.experiments.runner import default_workers
 from greenloc.experiments.validation import (
@@ -37,10 +38,6 @@ from greenloc.experiments.validation import (
 from sphere_data import data_folder
 
 TARGET_S = 120.0
-
-
-def _max_rss_mb(who: int) -> float:
-    return resource.getrusage(who).ru_maxrss / 1024.0  # Linux reports KiB
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,8 +74,8 @@ def main(argv: list[str] | None = None) -> int:
                                     workers=workers)
             report_s = time.perf_counter() - t1
     wall_s = time.perf_counter() - start
-    parent_mb = _max_rss_mb(resource.RUSAGE_SELF)
-    child_mb = _max_rss_mb(resource.RUSAGE_CHILDREN)
+    parent_mb = max_rss_mb(resource.RUSAGE_SELF)
+    child_mb = max_rss_mb(resource.RUSAGE_CHILDREN)
     controllers = records["policy"].nunique()
     rows = [
         ("protocol", f"scenario {config.scenario}, {config.runs} runs x {controllers} "

@@ -121,6 +121,24 @@ def verdict_against(best: dict[str, Result], against: str | None) -> int:
     return 0 if same else 1
 
 
+def print_child_result(wall_s: float, plays: int, workers: int, records_hash: str,
+                       memory: TreeMemory) -> None:
+    """The child's one JSON line, which :func:`run_child` reads: its time, plays,
+    workers, records hash and memory (the tree's at once; this process's and its
+    largest child's peaks)."""
+    print(json.dumps({"wall_s": wall_s, "plays": plays, "workers": workers,
+                      "hash": records_hash,
+                      "main_mb": max_rss_mb(resource.RUSAGE_SELF),
+                      "worker_mb": max_rss_mb(resource.RUSAGE_CHILDREN),
+                      "peak_mb": memory.peak_mb}))
+
+
+def footprint(r: Result) -> str:
+    """The end of a run's line: its memory and its records' hash."""
+    return (f"memory {r['peak_mb']:5.0f} MB at once (peaks: main {r['main_mb']:.0f}, "
+            f"largest worker {r['worker_mb']:.0f}), records {r['hash']}")
+
+
 def run_child(script: str, src: Path, arguments: list[str], what: str,
               env: dict[str, str] | None = None) -> Result:
     """Run ``script --child ARGUMENTS`` with the build at ``src`` on the path in a fresh
