@@ -39,9 +39,11 @@ Viterbi runs in log space. A sequence whose evidence is impossible under the mod
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from numba import prange
+from numba import get_num_threads, prange
 
 from greenloc.hmm.kernel_cache import kernel
 
@@ -566,9 +568,24 @@ def _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transma
 # ------------------------------------------------------------------------- entries
 # Each entry takes the RSS ``x`` (B, T, M), ``means``/``stds`` (N, M), ``hearprob`` (N, M,
 # or zero-size for the model without hearing) and ``evidence`` (B, T, N, or zero-size for
-# none) and computes the emission terms of a sequence in the thread that runs it: one
-# parallel region per call, and no (B, T, N) temporary. The body of each parallel loop
-# is one call to a per-sequence function (fast to compile).
+# none) and computes the emission terms of a sequence in the thread that runs it: no
+# (B, T, N) temporary. A serial entry loops over the batch, its per-sequence function
+# inlined; a parallel entry is one parallel region that runs the serial entry on a
+# contiguous run of the batch in each of numba's threads. Every call between compiled
+# functions that is not inlined has the callee's code optimised and compiled again in
+# the caller's library, so the entries call as few levels as they can: cold,
+# ``forward_backward_serial`` compiles in about 11 s, where it took 16 s through two more
+# levels.
+@kernel()
+def _run_bounds(n_batch, n_runs):  # pragma: no cover - compiled
+    """Bounds (R + 1,) of R = min(n_runs, n_batch) contiguous runs of a batch, even in size."""
+    runs = max(1, min(n_runs, n_batch))
+    bounds = np.empty(runs + 1, dtype=np.int64)
+    for r in range(runs + 1):
+        bounds[r] = (r * n_batch) // runs
+    return bounds
+
+
 @kernel()
 def _transition_tables(startprob, transmat):  # pragma: no cover - compiled
     """Transposed and log tables, and whether the scaled scheme applies.
@@ -598,7 +615,7 @@ def _has_tiny_move(transmat):  # pragma: no cover - compiled
     return False
 
 
-@kernel()
+@kernel(inline="always")
 def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
                  transmat_t, log_start, log_transmat, log_transmat_t, dense, tiny_moves,
                  post_b):  # pragma: no cover - compiled
@@ -630,14 +647,15 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
 
 
 @kernel()
-def _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, loglik, status,
-              fail_step, lo, hi):  # pragma: no cover - compiled
-    """Forward-backward on sequences ``lo`` to ``hi`` of the batch."""
+def forward_backward_serial(x, means, stds, hearprob, evidence, startprob, transmat, post, loglik,
+                            status, fail_step):  # pragma: no cover - compiled
+    """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
+    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
     has_evidence = evidence.shape[0] > 0
     transmat_t, log_start, log_transmat, log_transmat_t, dense = _transition_tables(startprob,
                                                                                     transmat)
     tiny_moves = _has_tiny_move(transmat)
-    for b in range(lo, hi):
+    for b in range(x.shape[0]):
         ll, st, where = _fb_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                      startprob, transmat, transmat_t, log_start, log_transmat,
                                      log_transmat_t, dense, tiny_moves, post[b])
@@ -647,25 +665,17 @@ def _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, logli
 
 
 @kernel(parallel=True)
-def forward_backward(x, means, stds, hearprob, evidence, startprob, transmat, post, loglik,
-                     status, fail_step):  # pragma: no cover - compiled
-    """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    for b in prange(x.shape[0]):
-        _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, loglik, status,
-                  fail_step, b, b + 1)
+def _forward_backward_runs(n_runs, x, means, stds, hearprob, evidence, startprob, transmat, post,
+                           loglik, status, fail_step):  # pragma: no cover - compiled
+    bounds = _run_bounds(x.shape[0], n_runs)
+    for r in prange(bounds.shape[0] - 1):
+        lo, hi = bounds[r], bounds[r + 1]
+        forward_backward_serial(x[lo:hi], means, stds, hearprob, evidence[lo:hi], startprob,
+                                transmat, post[lo:hi], loglik[lo:hi], status[lo:hi],
+                                fail_step[lo:hi])
 
 
-@kernel()
-def forward_backward_serial(x, means, stds, hearprob, evidence, startprob, transmat, post, loglik,
-                            status, fail_step):  # pragma: no cover - compiled
-    """:func:`forward_backward` in the calling thread (small batches)."""
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    _fb_range(x, mu, inv, norm, miss, evidence, startprob, transmat, post, loglik, status,
-              fail_step, 0, x.shape[0])
-
-
-@kernel()
+@kernel(inline="always")
 def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
                     log_start, log_transmat_t, dense):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
@@ -701,11 +711,13 @@ def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startpr
 
 
 @kernel()
-def _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, status,
-                 fail_step, lo, hi):  # pragma: no cover - compiled
+def forward_loglik_serial(x, means, stds, hearprob, evidence, startprob, transmat, loglik, status,
+                          fail_step):  # pragma: no cover - compiled
+    """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
+    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
     has_evidence = evidence.shape[0] > 0
     _, log_start, _, log_transmat_t, dense = _transition_tables(startprob, transmat)
-    for b in range(lo, hi):
+    for b in range(x.shape[0]):
         ll, st, where = _score_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                         startprob, transmat, log_start, log_transmat_t, dense)
         loglik[b] = ll
@@ -714,25 +726,16 @@ def _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, 
 
 
 @kernel(parallel=True)
-def forward_loglik(x, means, stds, hearprob, evidence, startprob, transmat, loglik,
-                   status, fail_step):  # pragma: no cover - compiled
-    """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    for b in prange(x.shape[0]):
-        _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, status,
-                     fail_step, b, b + 1)
+def _forward_loglik_runs(n_runs, x, means, stds, hearprob, evidence, startprob, transmat, loglik,
+                         status, fail_step):  # pragma: no cover - compiled
+    bounds = _run_bounds(x.shape[0], n_runs)
+    for r in prange(bounds.shape[0] - 1):
+        lo, hi = bounds[r], bounds[r + 1]
+        forward_loglik_serial(x[lo:hi], means, stds, hearprob, evidence[lo:hi], startprob,
+                              transmat, loglik[lo:hi], status[lo:hi], fail_step[lo:hi])
 
 
-@kernel()
-def forward_loglik_serial(x, means, stds, hearprob, evidence, startprob, transmat, loglik, status,
-                          fail_step):  # pragma: no cover - compiled
-    """:func:`forward_loglik` in the calling thread (small batches)."""
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    _score_range(x, mu, inv, norm, miss, evidence, startprob, transmat, loglik, status, fail_step,
-                 0, x.shape[0])
-
-
-@kernel()
+@kernel(inline="always")
 def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_startprob,
                       log_transmat_t, path):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
@@ -781,11 +784,16 @@ def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_s
 
 
 @kernel()
-def _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat, paths, logprob,
-                   status, fail_step, lo, hi):  # pragma: no cover - compiled
+def viterbi_serial(x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths,
+                   logprob, status, fail_step):  # pragma: no cover - compiled
+    """Most likely state path per sequence (log space), its log-probability, status.
+
+    Ties go to the lowest state index.
+    """
+    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
     has_evidence = evidence.shape[0] > 0
     log_transmat_t = _transpose(log_transmat)
-    for b in range(lo, hi):
+    for b in range(x.shape[0]):
         lp, st, where = _viterbi_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                           log_startprob, log_transmat_t, paths[b])
         logprob[b] = lp
@@ -794,25 +802,36 @@ def _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat
 
 
 @kernel(parallel=True)
-def viterbi(x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths, logprob,
-            status, fail_step):  # pragma: no cover - compiled
-    """Most likely state path per sequence (log space), its log-probability, status.
-
-    Ties go to the lowest state index.
-    """
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    for b in prange(x.shape[0]):
-        _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat, paths,
-                       logprob, status, fail_step, b, b + 1)
+def _viterbi_runs(n_runs, x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths,
+                  logprob, status, fail_step):  # pragma: no cover - compiled
+    bounds = _run_bounds(x.shape[0], n_runs)
+    for r in prange(bounds.shape[0] - 1):
+        lo, hi = bounds[r], bounds[r + 1]
+        viterbi_serial(x[lo:hi], means, stds, hearprob, evidence[lo:hi], log_startprob,
+                       log_transmat, paths[lo:hi], logprob[lo:hi], status[lo:hi],
+                       fail_step[lo:hi])
 
 
-@kernel()
-def viterbi_serial(x, means, stds, hearprob, evidence, log_startprob, log_transmat, paths,
-                   logprob, status, fail_step):  # pragma: no cover - compiled
-    """:func:`viterbi` in the calling thread (small batches)."""
-    mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
-    _viterbi_range(x, mu, inv, norm, miss, evidence, log_startprob, log_transmat, paths, logprob,
-                   status, fail_step, 0, x.shape[0])
+def _on_threads(runs: Any, name: str, doc: str) -> Callable[..., None]:
+    """The parallel entry ``name``: ``runs`` given numba's number of threads, so that
+    each thread runs one contiguous run of the batch (its tables once)."""
+
+    def entry(*args: Any) -> None:
+        runs(get_num_threads(), *args)
+
+    entry.__name__ = entry.__qualname__ = name
+    entry.__doc__ = doc
+    return entry
+
+
+forward_backward = _on_threads(
+    _forward_backward_runs, "forward_backward",
+    ":func:`forward_backward_serial` on numba's threads, a run of the batch each.")
+forward_loglik = _on_threads(
+    _forward_loglik_runs, "forward_loglik",
+    ":func:`forward_loglik_serial` on numba's threads, a run of the batch each.")
+viterbi = _on_threads(
+    _viterbi_runs, "viterbi", ":func:`viterbi_serial` on numba's threads, a run of the batch each.")
 
 
 # A parallel region costs tens of microseconds to start (much more on a loaded machine):
