@@ -319,6 +319,28 @@ def test_bad_update_arguments(args, match):
     np.testing.assert_array_equal(agent.q_, before)   # nothing half-applied
 
 
+def test_update_that_overflows_is_refused():
+    agent = SarsaAgent(d(2), d(2), alpha=1.0, gamma=1.0, initial_q=[[1e308, 0.0], [0.0, 0.0]])
+    before = agent.q_.copy()
+    with pytest.raises(GreenlocError, match="overflowed"):
+        agent.update(0, 0, 1e308, 0, 0)
+    np.testing.assert_array_equal(agent.q_, before)   # the table stays finite
+
+
+@pytest.mark.parametrize("policy", [Greedy(), EpsilonGreedy(0.3), Softmax(0.7)])
+def test_act_picks_what_the_policy_picks_on_the_row(policy):
+    """The agent hands its own (valid) row to the policy unchecked: the same draws and
+    actions as the policy's checked select on that row, ties included."""
+    agent = SarsaAgent(d(2), d(3), policy=policy, seed=5,
+                       initial_q=[[0.5, 0.5, -1.0], [2.0, 1.0, 2.0]])
+    rng = np.random.default_rng(5)
+    for step in range(300):
+        s = step % 2
+        assert agent.act(s) == policy.select(agent.q_[s].tolist(), rng)
+        np.testing.assert_array_equal(agent.action_probabilities(s),
+                                      policy.probabilities(agent.q_[s].tolist()))
+
+
 def test_bad_act_observation():
     agent = SarsaAgent(d(2), d(2))
     for bad in (2, -1, 1.5, "0", None):

@@ -14,7 +14,9 @@ that has a notion of "the greedy action" (:class:`Greedy`,
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
+import itertools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -54,9 +56,20 @@ def _as_q_row(q_values: ArrayLike) -> FloatArray:
     return q
 
 
-def _maximisers(q: FloatArray) -> NDArray[np.intp]:
-    """Indices of the actions whose Q value equals the row maximum."""
-    return np.flatnonzero(q == q.max())
+def _maximisers(q: FloatArray) -> list[int]:
+    """Indices of the actions whose Q value equals the row maximum, in order (a row
+    has a handful of actions: Python's own floats are quicker than array calls)."""
+    values = q.tolist()
+    top = max(values)
+    return [i for i, v in enumerate(values) if v == top]
+
+
+def _greedy_pick(q: FloatArray, rng: np.random.Generator) -> int:
+    """A maximiser of ``q``, uniform among several (no draw when it is unique)."""
+    best = _maximisers(q)
+    if len(best) == 1:
+        return best[0]
+    return best[int(rng.integers(len(best)))]
 
 
 def check_real(name: str, value: object) -> float:
@@ -79,7 +92,6 @@ class Policy(ABC):
 
     name: ClassVar[str]
 
-    @abstractmethod
     def probabilities(self, q_values: ArrayLike) -> FloatArray:
         """Action distribution for one state's Q row.
 
@@ -93,10 +105,20 @@ class Policy(ABC):
         ndarray of shape (n_actions,)
             Non-negative probabilities summing to 1.
         """
+        return self._probabilities(_as_q_row(q_values))
 
-    @abstractmethod
     def select(self, q_values: ArrayLike, rng: np.random.Generator) -> int:
         """Draw one action index from :meth:`probabilities` using ``rng``."""
+        return self._select(_as_q_row(q_values), rng)
+
+    @abstractmethod
+    def _probabilities(self, q: FloatArray) -> FloatArray:
+        """:meth:`probabilities` of a valid row (float64, 1-D, non-empty, finite): what
+        an agent hands over from its own table."""
+
+    @abstractmethod
+    def _select(self, q: FloatArray, rng: np.random.Generator) -> int:
+        """:meth:`select` on a valid row (as :meth:`_probabilities`)."""
 
     def params(self) -> dict[str, Any]:
         """The constructor parameters: ``make_policy(self.name, **self.params())``
@@ -115,19 +137,14 @@ class Greedy(Policy):
 
     name: ClassVar[str] = "greedy"
 
-    def probabilities(self, q_values: ArrayLike) -> FloatArray:
-        q = _as_q_row(q_values)
+    def _probabilities(self, q: FloatArray) -> FloatArray:
         best = _maximisers(q)
         probs = np.zeros(q.shape[0])
-        probs[best] = 1.0 / best.shape[0]
+        probs[best] = 1.0 / len(best)
         return probs
 
-    def select(self, q_values: ArrayLike, rng: np.random.Generator) -> int:
-        q = _as_q_row(q_values)
-        best = _maximisers(q)
-        if best.shape[0] == 1:
-            return int(best[0])
-        return int(best[rng.integers(best.shape[0])])
+    def _select(self, q: FloatArray, rng: np.random.Generator) -> int:
+        return _greedy_pick(q, rng)
 
 
 @dataclass(frozen=True)
@@ -160,23 +177,20 @@ class EpsilonGreedy(Policy):
             raise GreenlocError(f"epsilon must be in [0, 1], got {self.epsilon!r}")
         object.__setattr__(self, "epsilon", eps)
 
-    def probabilities(self, q_values: ArrayLike) -> FloatArray:
-        q = _as_q_row(q_values)
+    def _probabilities(self, q: FloatArray) -> FloatArray:
         n = q.shape[0]
         if n == 1:
             return np.ones(1)
         best = _maximisers(q)
-        k = best.shape[0]
+        k = len(best)
         other = self.epsilon / (n - 1)
         probs = np.full(n, other)
         probs[best] = (1.0 - self.epsilon) / k + (k - 1) / k * other
         return probs
 
-    def select(self, q_values: ArrayLike, rng: np.random.Generator) -> int:
-        q = _as_q_row(q_values)
+    def _select(self, q: FloatArray, rng: np.random.Generator) -> int:
         n = q.shape[0]
-        best = _maximisers(q)
-        greedy = int(best[0]) if best.shape[0] == 1 else int(best[rng.integers(best.shape[0])])
+        greedy = _greedy_pick(q, rng)
         if n == 1 or rng.random() >= self.epsilon:
             return greedy
         # Uniform over the n - 1 actions other than ``greedy``.
@@ -207,21 +221,26 @@ class Softmax(Policy):
             raise GreenlocError(f"tau must be > 0, got {self.tau!r}")
         object.__setattr__(self, "tau", tau)
 
-    def probabilities(self, q_values: ArrayLike) -> FloatArray:
-        q = _as_q_row(q_values)
-        # q - max lies in [-inf, 0]: a difference of two huge finite values may
-        # overflow to -inf and tiny weights underflow to 0, both correct here.
-        # The maximiser's weight is exactly 1, so the sum is >= 1.
-        with np.errstate(over="ignore", under="ignore"):
-            weights = np.exp((q - q.max()) / self.tau)
-            probs: FloatArray = weights / weights.sum()
-        return probs
+    def _probabilities(self, q: FloatArray) -> FloatArray:
+        return np.array(self._shares(q))
 
-    def select(self, q_values: ArrayLike, rng: np.random.Generator) -> int:
-        probs = self.probabilities(q_values)
-        cumulative = np.cumsum(probs)
-        index = int(np.searchsorted(cumulative, rng.random() * cumulative[-1], side="right"))
-        index = min(index, probs.shape[0] - 1)
+    def _shares(self, q: FloatArray) -> list[float]:
+        """The probabilities as Python floats (a row has a handful of actions)."""
+        # q - max lies in [-inf, 0]: a difference of two huge finite values may
+        # overflow to -inf and tiny weights underflow to 0, both correct here (Python's
+        # float arithmetic and math.exp raise on neither). The maximiser's weight is
+        # exactly 1, so the sum is >= 1; it is summed in order.
+        values = q.tolist()
+        top = max(values)
+        weights = [math.exp((v - top) / self.tau) for v in values]
+        total = sum(weights)
+        return [w / total for w in weights]
+
+    def _select(self, q: FloatArray, rng: np.random.Generator) -> int:
+        probs = self._shares(q)
+        cumulative = list(itertools.accumulate(probs))  # summed in order, as np.cumsum
+        index = bisect.bisect_right(cumulative, rng.random() * cumulative[-1])
+        index = min(index, len(probs) - 1)
         # Guard against landing on a zero-probability action through rounding.
         while probs[index] == 0.0 and index > 0:
             index -= 1

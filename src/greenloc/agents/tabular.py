@@ -18,6 +18,7 @@ environment themselves: the caller runs the loop and hands them transitions.
 
 from __future__ import annotations
 
+import math
 import operator
 from typing import Any, ClassVar
 
@@ -186,12 +187,12 @@ class TabularAgent:
     def action_probabilities(self, observation: int) -> FloatArray:
         """The policy's action distribution in ``observation``."""
         s = _check_index("observation", observation, self.n_observations)
-        return self.policy.probabilities(self.q_[s])
+        return self.policy._probabilities(self.q_[s])
 
     def act(self, observation: int) -> int:
         """Choose an action for ``observation`` with the policy and the agent's generator."""
         s = _check_index("observation", observation, self.n_observations)
-        return self.policy.select(self.q_[s], self.rng)
+        return self.policy._select(self.q_[s], self.rng)
 
     # ---------------------------------------------------------------- learning
     def update(self, observation: int, action: int, reward: float, next_observation: int,
@@ -211,8 +212,13 @@ class TabularAgent:
         a_next = (None if next_action is None
                   else _check_index("next_action", next_action, self.n_actions))
         bootstrap = 0.0 if terminated else self._bootstrap(s_next, a_next)
-        td = r + self.gamma * bootstrap - float(self.q_[s, a])
-        self.q_[s, a] += self.alpha * td
+        q = float(self.q_[s, a])
+        td = r + self.gamma * bootstrap - q
+        learned = q + self.alpha * td
+        if not math.isfinite(learned):
+            raise GreenlocError(f"the TD update of Q({s}, {a}) overflowed to {learned} "
+                                f"(reward {r!r}): scale the rewards down")
+        self.q_[s, a] = learned
         return td
 
     def _bootstrap(self, next_observation: int, next_action: int | None) -> float:
@@ -308,7 +314,7 @@ class ExpectedSarsaAgent(TabularAgent):
 
     def _bootstrap(self, next_observation: int, next_action: int | None) -> float:
         row = self.q_[next_observation]
-        return float(self.policy.probabilities(row) @ row)
+        return float(self.policy._probabilities(row) @ row)
 
 
 _AGENTS: dict[str, type[TabularAgent]] = {
