@@ -26,12 +26,14 @@ parameter is shrunk towards:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from greenloc.hmm.kernel_cache import kernel
 from greenloc.hmm.stats import GaussianStats, shrunk_variances
 
 FloatArray = NDArray[np.float64]
@@ -89,15 +91,44 @@ def gaussian_update(mean: FloatArray, var: FloatArray, weight: FloatArray,
     posterior of a prior worth ``kappa`` readings), ``var'`` floored at
     ``var_floor``. A pair with ``w = 0`` is the prior's, whatever the data (NaN where
     it has none); a pair whose mean stays NaN (an AP left out) keeps the prior's
-    standard deviation.
+    standard deviation. All five arrays have one shape (N, M).
     """
-    w = weight
-    new_mean = blend(prior_mean, mean, w)
-    new_var = np.where(w > 0, (1 - w) * prior_var + w * var
-                       + w * (1 - w) * (prior_mean - mean) ** 2, prior_var)
-    stds = np.where(np.isnan(new_mean), np.sqrt(prior_var),
-                    np.sqrt(np.maximum(new_var, var_floor)))
-    return np.asarray(new_mean, dtype=np.float64), np.asarray(stds, dtype=np.float64)
+    arrays = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (mean, var, weight, prior_mean, prior_var)]
+    if any(a.shape != arrays[0].shape or a.ndim != 2 for a in arrays):
+        raise ValueError(f"gaussian_update needs five (N, M) arrays of one shape, got "
+                         f"{[a.shape for a in arrays]}")
+    new_mean, new_std = _gaussian_pairs(*arrays, float(var_floor))
+    return new_mean, new_std
+
+
+@kernel()
+def _gaussian_pairs(mean, var, weight, prior_mean, prior_var,
+                    var_floor):  # pragma: no cover - compiled
+    """:func:`gaussian_update` pair by pair, each operation as numpy's array expression
+    of it did (the same order, so the same bits): one pass instead of a dozen array
+    calls on arrays of a few hundred values."""
+    n_states, n_aps = mean.shape
+    new_mean = np.empty((n_states, n_aps))
+    new_std = np.empty((n_states, n_aps))
+    for j in range(n_states):
+        for k in range(n_aps):
+            w = weight[j, k]
+            mu0 = prior_mean[j, k]
+            var0 = prior_var[j, k]
+            if w > 0:
+                mu = (1 - w) * mu0 + w * mean[j, k]
+                d = mu0 - mean[j, k]
+                v = (1 - w) * var0 + w * var[j, k] + w * (1 - w) * (d * d)
+            else:
+                mu = mu0
+                v = var0
+            new_mean[j, k] = mu
+            if math.isnan(mu):
+                new_std[j, k] = math.sqrt(var0)
+            else:  # np.maximum: NaN stays NaN
+                new_std[j, k] = math.sqrt(v if (v >= var_floor or math.isnan(v)) else var_floor)
+    return new_mean, new_std
 
 
 def fitted_gaussians(stats: GaussianStats, fallback: Fallback, *, min_samples: int,

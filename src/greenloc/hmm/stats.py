@@ -24,12 +24,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from greenloc.errors import GreenlocError
+from greenloc.hmm.kernel_cache import kernel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -94,12 +96,10 @@ class GaussianStats:
     def moments(self) -> tuple[FloatArray, FloatArray]:
         """Weighted mean and (maximum-likelihood) variance per (state, AP), the variance
         >= 0; NaN where the mass is 0."""
-        some = self.mass > 0
-        mean = np.divide(self.total, self.mass, out=np.full(self.mass.shape, np.nan),
-                         where=some)
-        mean_sq = np.divide(self.total_sq, self.mass, out=np.full(self.mass.shape, np.nan),
-                            where=some)
-        return mean, np.maximum(mean_sq - mean * mean, 0.0, out=mean_sq, where=some)
+        mass, total, total_sq = (np.ascontiguousarray(a, dtype=np.float64)
+                                 for a in (self.mass, self.total, self.total_sq))
+        mean, var = _moments(mass, total, total_sq)
+        return mean, var
 
     def listened(self, listening: NDArray[np.bool_]) -> FloatArray:
         """Per (state, AP) weight of the steps in which the AP was listening.
@@ -117,6 +117,27 @@ class GaussianStats:
                              f"{listening.shape}")
         return np.asarray(np.where(listening[None, :], self.windows[:, None], 0.0),
                           dtype=np.float64)
+
+
+@kernel()
+def _moments(mass, total, total_sq):  # pragma: no cover - compiled
+    """:meth:`GaussianStats.moments` pair by pair, each operation as numpy's did (the
+    same bits): ``mean = total / mass``, ``var = max(total_sq / mass - mean^2, 0)``."""
+    n_states, n_aps = mass.shape
+    mean = np.empty((n_states, n_aps))
+    var = np.empty((n_states, n_aps))
+    for j in range(n_states):
+        for k in range(n_aps):
+            n = mass[j, k]
+            if n > 0:
+                mu = total[j, k] / n
+                v = total_sq[j, k] / n - mu * mu
+                mean[j, k] = mu
+                var[j, k] = v if (v >= 0.0 or math.isnan(v)) else 0.0
+            else:
+                mean[j, k] = np.nan
+                var[j, k] = np.nan
+    return mean, var
 
 
 def shrunk_variances(var: FloatArray, mass: FloatArray, own: NDArray[np.bool_],
@@ -202,9 +223,8 @@ def transition_counts(labels: IntArray, n_states: int) -> FloatArray:
     """Counts (N, N) of moves i -> j between consecutive labelled steps of ``labels``."""
     prev, nxt = labels[:-1], labels[1:]
     ok = (prev != NO_LABEL) & (nxt != NO_LABEL)
-    counts = np.zeros((n_states, n_states))
-    np.add.at(counts, (prev[ok], nxt[ok]), 1.0)
-    return counts
+    moves = np.bincount(prev[ok] * n_states + nxt[ok], minlength=n_states * n_states)
+    return np.asarray(moves.reshape(n_states, n_states), dtype=np.float64)
 
 
 def one_hot(labels: IntArray, n_states: int) -> FloatArray:

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 from greenloc.errors import GreenlocError
 from greenloc.hmm import GaussianHMM
 from greenloc.hmm.em import blend, gaussian_update, transition_rows
+from greenloc.hmm.kernel_cache import kernel
 from greenloc.hmm.stats import (
     GaussianStats,
     clip_hearing,
@@ -139,8 +140,9 @@ def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
         raise GreenlocError("pass exactly one of labels= (hard) or responsibilities= (soft)")
     if labels is not None:
         labels = np.asarray(labels)
-        resp = one_hot(labels, n_states)
-        transition_labels = labels if transition_labels is None else transition_labels
+        resp = one_hot(labels, n_states)  # checks the labels
+        if transition_labels is None:
+            transition_labels = labels
     else:
         resp = np.asarray(responsibilities, dtype=np.float64)
         if resp.shape != (x.shape[0], n_states):
@@ -150,10 +152,16 @@ def weighted_update(model: GaussianHMM, rss_dbm: FloatArray, *,
             raise GreenlocError("responsibilities must be finite and non-negative")
     if resp.shape[0] != x.shape[0]:
         raise GreenlocError(f"{resp.shape[0]} labels for {x.shape[0]} RSS steps")
+    if transition_labels is not None and transition_labels is not labels:
+        transition_labels = np.asarray(transition_labels)
+        if transition_labels.shape[0] and ((transition_labels < NO_LABEL)
+                                           | (transition_labels >= n_states)).any():
+            raise GreenlocError(f"transition labels must be in [0, {n_states}) or "
+                                f"{NO_LABEL} for none")
 
     stats = GaussianStats.from_responsibilities(x, resp)
     means, stds = _blend_emissions(model.means_, model.stds_, x, stats, cfg)
-    transmat = (_blend_transitions(model.transmat_, np.asarray(transition_labels), cfg)
+    transmat = (_blend_transitions(model.transmat_, transition_labels, cfg)
                 if cfg.update_transitions and transition_labels is not None
                 else model.transmat_)
     hearprob = None
@@ -188,15 +196,10 @@ def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray,
     ``w`` (module notes); an AP modelled nowhere so far has the play's house-wide
     Gaussian as the prior of every state, blended with the states' samples with their
     evidence weight (with emission pseudo-counts) or replaced by them (without)."""
-    mass = stats.mass                                   # (N, M) responsibility per pair
     m, s2 = stats.moments()
-    update = mass >= cfg.min_mass
-    kappa = cfg.emission_pseudocounts
-    w = cfg.weight * mass / (mass + kappa) if kappa > 0 else np.full_like(mass, cfg.weight)
-    known = ~np.isnan(means)
+    weight, learn = _pair_weights(np.ascontiguousarray(stats.mass, dtype=np.float64), means,
+                                  cfg.min_mass, cfg.weight, cfg.emission_pseudocounts)
     prior_mu, prior_var = means, stds**2
-    weight = np.where(update & known, w, 0.0)
-    learn = update & ~known
     if learn.any():
         prior_mu, prior_var = prior_mu.copy(), prior_var.copy()
         heard = ~np.isnan(x)
@@ -204,19 +207,41 @@ def _blend_emissions(means: FloatArray, stds: FloatArray, x: FloatArray,
             col = x[heard[:, k], k]
             prior_mu[:, k] = float(col.mean())
             prior_var[:, k] = max(float(col.var()), cfg.var_floor_db2)
-        weight = np.where(learn, w if kappa > 0 else 1.0, weight)
     return gaussian_update(m, s2, weight, prior_mu, prior_var, cfg.var_floor_db2)
+
+
+@kernel()
+def _pair_weights(mass, means, min_mass, weight, kappa):  # pragma: no cover - compiled
+    """The blend weight of each (state, AP) pair and whether the play teaches the pair's
+    AP to the model (``learn``: samples of an AP the model leaves out).
+
+    A pair whose samples carry ``mass >= min_mass`` is updated with ``w = weight mass /
+    (mass + kappa)`` (``weight`` when ``kappa`` is 0); one of an AP modelled nowhere
+    (NaN mean) with ``w`` too under pseudo-counts, else replaced by its samples (1);
+    every other pair keeps its Gaussian (0)."""
+    n_states, n_aps = mass.shape
+    out = np.zeros((n_states, n_aps))
+    learn = np.zeros((n_states, n_aps), dtype=np.bool_)
+    for j in range(n_states):
+        for k in range(n_aps):
+            n = mass[j, k]
+            if not n >= min_mass:
+                continue
+            w = weight * n / (n + kappa) if kappa > 0 else weight
+            if math.isnan(means[j, k]):
+                learn[j, k] = True
+                out[j, k] = w if kappa > 0 else 1.0
+            else:
+                out[j, k] = w
+    return out, learn
 
 
 def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
                        cfg: ReestimationConfig) -> FloatArray:
     """The engine's transition estimator (:func:`~greenloc.hmm.em.transition_rows`)
     with the paper's blend: each row with moves in the play is blended with their
-    shares by ``w_i = w n_i / (n_i + kappa)`` (module notes)."""
-    n = transmat.shape[0]
-    if labels.shape[0] and ((labels < NO_LABEL) | (labels >= n)).any():
-        raise GreenlocError(f"transition labels must be in [0, {n}) or {NO_LABEL} for none")
-    counts = transition_counts(labels, n)
+    shares by ``w_i = w n_i / (n_i + kappa)`` (module notes). ``labels`` are checked."""
+    counts = transition_counts(labels, transmat.shape[0])
     if cfg.keep_zero_transitions:
         counts[transmat == 0.0] = 0.0
     moves = counts.sum(axis=1)
