@@ -222,3 +222,52 @@ def test_one_hot_refuses_a_label_out_of_range() -> None:
                                   [[0, 1], [0, 0], [1, 0]])
     with pytest.raises(GreenlocError, match=r"labels must be in \[0, 2\)"):
         one_hot(np.array([2]), 2)
+
+
+def _numpy_gaussian_update(mean, var, w, mu0, var0, floor):  # type: ignore[no-untyped-def]
+    """The M-step as numpy array expressions (what the compiled pass must give)."""
+    new_mean = np.where(w > 0, (1 - w) * mu0 + w * mean, mu0)
+    new_var = np.where(w > 0, (1 - w) * var0 + w * var + w * (1 - w) * (mu0 - mean) ** 2,
+                       var0)
+    return new_mean, np.where(np.isnan(new_mean), np.sqrt(var0),
+                              np.sqrt(np.maximum(new_var, floor)))
+
+
+PAIRS = st.tuples(st.integers(1, 6), st.integers(1, 5))
+ANY_WEIGHT = st.one_of(st.just(0.0), st.just(-0.0), st.just(1.0), st.just(np.nan),
+                       st.floats(-0.5, 1.0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(PAIRS.flatmap(lambda shape: st.tuples(
+    arrays(np.float64, shape, elements=st.one_of(st.just(np.nan), FLOATS)),
+    arrays(np.float64, shape, elements=st.one_of(st.just(np.nan), st.floats(0.0, 50.0))),
+    arrays(np.float64, shape, elements=ANY_WEIGHT),
+    arrays(np.float64, shape, elements=st.one_of(st.just(np.nan), FLOATS)),
+    arrays(np.float64, shape, elements=st.floats(1e-3, 50.0)))), st.floats(0.1, 20.0))
+def test_the_compiled_gaussian_update_is_numpys_expression_bit_for_bit(arrays_: tuple,
+                                                                      floor: float) -> None:
+    got = gaussian_update(*arrays_, floor)
+    with np.errstate(invalid="ignore"):
+        expected = _numpy_gaussian_update(*arrays_, floor)
+    for g, e in zip(got, expected, strict=True):
+        np.testing.assert_array_equal(g, e)
+        np.testing.assert_array_equal(np.signbit(g), np.signbit(e))
+
+
+@settings(max_examples=200, deadline=None)
+@given(PAIRS.flatmap(lambda shape: st.tuples(
+    arrays(np.float64, shape, elements=st.sampled_from([0.0, 0.25, 1.0, 2.0, 3.0, 7.5])),
+    arrays(np.float64, shape, elements=FLOATS),
+    arrays(np.float64, shape, elements=st.sampled_from([1.0, 1 - 2**-52, 1 + 2**-52])))))
+def test_the_compiled_moments_are_numpys_expression_bit_for_bit(data: tuple) -> None:
+    mass, x, jitter = data
+    stats = GaussianStats(mass, mass * x, mass * x * x * jitter, mass.sum(axis=1))
+    some = mass > 0
+    mean = np.divide(stats.total, mass, out=np.full(mass.shape, np.nan), where=some)
+    mean_sq = np.divide(stats.total_sq, mass, out=np.full(mass.shape, np.nan), where=some)
+    var = np.maximum(mean_sq - mean * mean, 0.0, out=mean_sq, where=some)
+    got_mean, got_var = stats.moments()
+    np.testing.assert_array_equal(got_mean, mean)
+    np.testing.assert_array_equal(got_var, var)
+    assert (got_var[some] >= 0).all()

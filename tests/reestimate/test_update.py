@@ -172,3 +172,27 @@ def test_bad_input() -> None:
         weighted_update(model, x, responsibilities=np.ones((2, 2)))
     with pytest.raises(GreenlocError, match="oracle weight"):
         ReestimationConfig(weight=1.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 5), st.floats(0.0, 1.0), st.floats(0.1, 3.0),
+       st.sampled_from([0.0, 2.0, 10.0]), st.integers(0, 2**32 - 1))
+def test_the_compiled_pair_weights_are_the_papers_rule(n: int, m: int, weight: float,
+                                                       min_mass: float, kappa: float,
+                                                       seed: int) -> None:
+    """The compiled weights: ``w n / (n + kappa)`` on the pairs with enough mass, the
+    play's samples alone (1) for an AP the model leaves out without pseudo-counts."""
+    from greenloc.reestimate.update import _pair_weights
+
+    rng = np.random.default_rng(seed)
+    mass = rng.choice([0.0, 0.5, 1.0, 2.0, 5.0], (n, m))
+    means = rng.normal(-60.0, 5.0, (n, m))
+    means[:, rng.random(m) < 0.3] = np.nan
+    got, learn = _pair_weights(mass, means, min_mass, weight, kappa)
+    update = mass >= min_mass
+    known = ~np.isnan(means)
+    w = weight * mass / (mass + kappa) if kappa > 0 else np.full_like(mass, weight)
+    expected = np.where(update & known, w, 0.0)
+    expected = np.where(update & ~known, w if kappa > 0 else 1.0, expected)
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(learn, update & ~known)
