@@ -241,13 +241,18 @@ def _all_minus_inf(v):  # pragma: no cover - compiled
 @kernel(inline="always")
 def _combine(rows, weights, out):  # pragma: no cover - compiled
     """out = sum_k weights[k] rows[k], summed over k in order (the inner loop contiguous):
-    ``prev @ transmat`` from ``transmat``, ``transmat @ v`` from its transpose."""
+    ``prev @ transmat`` from ``transmat``, ``transmat @ v`` from its transpose.
+
+    A zero weight is skipped: its term is +0 (the rows are finite and non-negative),
+    so the sum is bit for bit the same, and a pinned step (one non-zero weight) costs
+    one row instead of N. The inner loop still vectorises."""
     n_states = out.shape[0]
     for i in range(n_states):
         out[i] = 0.0
-    # (no test for a zero weight: a branch here stops the loop from vectorising)
     for k in range(n_states):
         w = weights[k]
+        if w == 0.0:
+            continue
         row = rows[k]
         for i in range(n_states):
             out[i] += row[i] * w
