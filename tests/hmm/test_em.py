@@ -271,3 +271,43 @@ def test_the_compiled_moments_are_numpys_expression_bit_for_bit(data: tuple) -> 
     np.testing.assert_array_equal(got_mean, mean)
     np.testing.assert_array_equal(got_var, var)
     assert (got_var[some] >= 0).all()
+
+
+def _numpy_transition_rows(moves, prior, blend=None, zeros_of=None,  # type: ignore[no-untyped-def]
+                           otherwise=None):
+    """transition_rows as numpy array expressions (what the compiled pass must give)."""
+    counts = moves if zeros_of is None else np.where(zeros_of == 0.0, 0.0, moves)
+    if blend is None:
+        rows = counts + prior
+    else:
+        n = counts.sum(axis=1, keepdims=True)
+        shares = np.divide(blend[:, None] * counts, n, out=np.zeros_like(counts), where=n > 0)
+        rows = prior + shares
+    total = rows.sum(axis=1, keepdims=True)
+    empty = total[:, 0] == 0
+    if empty.any():
+        rows = np.array(rows, dtype=np.float64)
+        rows[empty] = (np.eye(rows.shape[0]) if otherwise is None else otherwise)[empty]
+        total = rows.sum(axis=1, keepdims=True)
+    return rows / total
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.sampled_from([1, 2, 7, 8, 9, 16, 17, 31, 64, 129, 300]), st.integers(0, 2**32 - 1),
+       st.booleans(), st.booleans(), st.booleans())
+def test_the_compiled_transition_rows_are_numpys_bit_for_bit(n: int, seed: int, blended: bool,
+                                                             zeros: bool, other: bool) -> None:
+    """Rows of up to 300 cells (numpy sums a row pairwise, in blocks of up to 128),
+    weighted moves, empty rows, impossible moves and a row to fall back on."""
+    rng = np.random.default_rng(seed)
+    moves = rng.random((n, n)) ** 4 * rng.choice([0.0, 1.0, 3.0], (n, n))
+    moves[rng.random(n) < 0.3] = 0.0
+    reference = rng.random((n, n)) * (rng.random((n, n)) < 0.7)
+    reference[reference.sum(axis=1) == 0, 0] = 1.0
+    reference /= reference.sum(axis=1, keepdims=True)
+    share = np.where(moves.sum(axis=1) > 0, rng.random(n), 0.0)
+    prior = (1 - share)[:, None] * reference if blended else rng.choice([0.0, 0.5]) * reference
+    kwargs = {"blend": share if blended else None, "zeros_of": reference if zeros else None,
+              "otherwise": reference if other else None}
+    np.testing.assert_array_equal(transition_rows(moves, prior, **kwargs),
+                                  _numpy_transition_rows(moves, prior, **kwargs))

@@ -160,21 +160,122 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
     zero are dropped (an impossible move stays impossible). A row with nothing,
     neither moves nor prior, is ``otherwise``'s (N, N) row, or stays put.
     """
-    counts = moves if zeros_of is None else np.where(zeros_of == 0.0, 0.0, moves)
-    if blend is None:
-        rows = counts + prior
-    else:
-        n = counts.sum(axis=1, keepdims=True)
-        shares = np.divide(blend[:, None] * counts, n, out=np.zeros_like(counts),
-                           where=n > 0)
-        rows = prior + shares
-    total = rows.sum(axis=1, keepdims=True)
-    empty = total[:, 0] == 0
-    if empty.any():
-        rows = np.array(rows, dtype=np.float64)
-        rows[empty] = (np.eye(rows.shape[0]) if otherwise is None else otherwise)[empty]
-        total = rows.sum(axis=1, keepdims=True)
-    return np.asarray(rows / total, dtype=np.float64)
+    counts = np.ascontiguousarray(moves, dtype=np.float64)
+    n = counts.shape[0]
+    if counts.shape != (n, n):
+        raise ValueError(f"moves must be (N, N), got {counts.shape}")
+    rows_prior = np.ascontiguousarray(np.broadcast_to(np.asarray(prior, dtype=np.float64),
+                                                      (n, n)))
+    shares = (np.zeros(0) if blend is None
+              else np.ascontiguousarray(blend, dtype=np.float64).reshape(n))
+    keep = (np.zeros((0, 0)) if zeros_of is None
+            else np.ascontiguousarray(zeros_of, dtype=np.float64).reshape(n, n))
+    fill = (np.eye(n) if otherwise is None
+            else np.ascontiguousarray(otherwise, dtype=np.float64).reshape(n, n))
+    rows: FloatArray = _transition_rows(counts, rows_prior, shares, keep, fill)
+    return rows
+
+
+@kernel()
+def _row_sum(row):  # pragma: no cover - compiled
+    """``row.sum()`` as numpy adds a contiguous row, so that the sums are numpy's bit for
+    bit: pairwise, eight running sums in a block of at most 128 values, a longer row
+    halved (the halves' lengths multiples of 8) until its parts are blocks. (The halving
+    runs on a stack of its own: numba's cache mishandles recursive functions.)"""
+    n = row.shape[0]
+    if n <= _PAIRWISE_BLOCK:
+        return _block_sum(row, 0, n)
+    part_lo = np.empty(64, dtype=np.int64)
+    part_n = np.empty(64, dtype=np.int64)
+    stage = np.empty(64, dtype=np.int64)   # 0: to split, 1: left half summed, 2: both
+    left = np.empty(64)
+    depth = 0
+    part_lo[0], part_n[0], stage[0] = 0, n, 0
+    value = 0.0
+    while depth >= 0:
+        m = part_n[depth]
+        if m <= _PAIRWISE_BLOCK:
+            value = _block_sum(row, part_lo[depth], m)
+            depth -= 1
+            continue
+        half = m // 2
+        half -= half % 8
+        if stage[depth] == 0:
+            stage[depth] = 1
+            part_lo[depth + 1], part_n[depth + 1] = part_lo[depth], half
+        elif stage[depth] == 1:
+            stage[depth] = 2
+            left[depth] = value
+            part_lo[depth + 1], part_n[depth + 1] = part_lo[depth] + half, m - half
+        else:
+            value = left[depth] + value
+            depth -= 1
+            continue
+        depth += 1
+        stage[depth] = 0
+    return value
+
+
+_PAIRWISE_BLOCK = 128
+
+
+@kernel(inline="always")
+def _block_sum(a, lo, n):  # pragma: no cover - compiled
+    """numpy's sum of ``a[lo:lo + n]``, ``n <= 128``: in order below 8 values, else eight
+    running sums added in a tree, then the rest in order."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = lo + 8
+    end = lo + n - (n % 8)
+    while i < end:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < lo + n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@kernel()
+def _transition_rows(moves, prior, blend, zeros_of, otherwise):  # pragma: no cover - compiled
+    """:func:`transition_rows` row by row, each operation as numpy's array expressions
+    of it did (``blend``, ``zeros_of`` zero-size when not given)."""
+    n = moves.shape[0]
+    rows = np.empty((n, n))
+    counts = np.empty(n)
+    for i in range(n):
+        for j in range(n):
+            counts[j] = 0.0 if (zeros_of.shape[0] > 0 and zeros_of[i, j] == 0.0) \
+                else moves[i, j]
+        if blend.shape[0] == 0:
+            for j in range(n):
+                rows[i, j] = counts[j] + prior[i, j]
+        else:
+            total_moves = _row_sum(counts)
+            for j in range(n):
+                share = blend[i] * counts[j] / total_moves if total_moves > 0 else 0.0
+                rows[i, j] = prior[i, j] + share
+        total = _row_sum(rows[i])
+        if total == 0:
+            for j in range(n):
+                rows[i, j] = otherwise[i, j]
+            total = _row_sum(rows[i])
+        for j in range(n):
+            rows[i, j] = rows[i, j] / total
+    return rows
 
 
 def start_probabilities(first: FloatArray, smoothing: float) -> FloatArray:
