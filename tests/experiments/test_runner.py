@@ -328,12 +328,21 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def study_process(out: Path, env: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+    """The long study in a subprocess of its own session, answering Ctrl-C as started
+    from a terminal even when pytest ignores SIGINT (a background job of a shell without
+    job control does: the study would inherit that, and a study started ignoring SIGINT
+    rightly keeps ignoring it)."""
+    return subprocess.Popen([sys.executable, "-m", "greenloc", "simulate", "--out", str(out),
+                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
 def _start_study(out: Path) -> tuple[subprocess.Popen[bytes], list[int]]:
     """The long study in a subprocess (own session), once a task has finished; and its
     child processes (the pool workers and multiprocessing's resource tracker)."""
-    proc = subprocess.Popen([sys.executable, "-m", "greenloc", "simulate", "--out", str(out),
-                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True)
+    proc = study_process(out)
     deadline = time.monotonic() + 120
     while not list(out.glob("parts/*.parquet")):
         assert proc.poll() is None, proc.communicate()
@@ -436,9 +445,7 @@ def test_second_ctrl_c_exits_at_once(tmp_path: Path) -> None:
 @linux_only
 def test_ctrl_c_while_workers_start_prints_one_line(tmp_path: Path) -> None:
     """Workers start with SIGINT held back: no traceback of theirs, only the message."""
-    proc = subprocess.Popen([sys.executable, "-m", "greenloc", "simulate", "--out",
-                             str(tmp_path / "o"), *LONG], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True)
+    proc = study_process(tmp_path / "o")
     children: list[int] = []
     try:
         deadline = time.monotonic() + 120

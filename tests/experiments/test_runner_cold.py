@@ -17,12 +17,12 @@ import pytest
 
 from greenloc.experiments.runner import RESUME_HINT
 from tests.experiments.test_runner import (
-    LONG,
     _alive,
     _assert_gone,
     _children,
     _cleanup,
     communicate,
+    study_process,
 )
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
@@ -47,10 +47,7 @@ def _ignores_sigint(pid: int) -> bool:
 
 def _cold_study(out: Path, cache: Path) -> subprocess.Popen[bytes]:
     cache.mkdir()
-    return subprocess.Popen([sys.executable, "-m", "greenloc", "simulate", "--out", str(out),
-                             *LONG], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            start_new_session=True,
-                            env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
+    return study_process(out, env={**os.environ, "NUMBA_CACHE_DIR": str(cache)})
 
 
 def _workers_compiling(proc: subprocess.Popen[bytes]) -> list[int]:
