@@ -134,3 +134,22 @@ def test_sample_emissions_and_unmodelled_ap() -> None:
         x = X[s == j, 0]
         assert abs(x.mean() - mu) <= 5 * sd / np.sqrt(x.size)
         assert abs(x.std() - sd) <= 5 * sd / np.sqrt(2 * x.size) + sd / x.size
+
+
+def test_a_batch_runs_serially_on_one_numba_thread() -> None:
+    """A study's worker runs numba on one thread: a big batch then takes the serial
+    kernel (a parallel region would cost its start and, cold, its compile)."""
+    import numba
+
+    from greenloc.hmm import _kernels
+
+    threads = numba.get_num_threads()
+    try:
+        if threads > 1:
+            assert _kernels.use_parallel(100, 100, 30)
+        numba.set_num_threads(1)
+        assert not _kernels.use_parallel(100, 100, 30)
+    finally:
+        numba.set_num_threads(threads)
+    assert not _kernels.use_parallel(1, 10**6, 30)      # one sequence: serial
+    assert not _kernels.use_parallel(2, 100, 10)        # too little work: serial

@@ -845,5 +845,8 @@ PARALLEL_MIN_WORK = 2_000_000
 
 
 def use_parallel(n_batch: int, n_steps: int, n_states: int) -> bool:
-    """Whether a batch is worth a parallel region."""
-    return n_batch > 1 and n_batch * n_steps * n_states * n_states >= PARALLEL_MIN_WORK
+    """Whether a batch is worth a parallel region: more than one sequence, enough work,
+    and more than one numba thread (a study's worker runs one: there the parallel
+    kernels would only cost their start and, cold, their compile)."""
+    return (n_batch > 1 and n_batch * n_steps * n_states * n_states >= PARALLEL_MIN_WORK
+            and get_num_threads() > 1)
