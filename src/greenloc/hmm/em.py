@@ -170,10 +170,14 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
               else np.ascontiguousarray(blend, dtype=np.float64).reshape(n))
     keep = (np.zeros((0, 0)) if zeros_of is None
             else np.ascontiguousarray(zeros_of, dtype=np.float64).reshape(n, n))
-    fill = (np.eye(n) if otherwise is None
+    fill = (np.zeros((0, 0)) if otherwise is None
             else np.ascontiguousarray(otherwise, dtype=np.float64).reshape(n, n))
     rows: FloatArray = _transition_rows(counts, rows_prior, shares, keep, fill)
     return rows
+
+
+_PAIRWISE_BLOCK = 128
+"""Values numpy adds with eight running sums before it halves a row."""
 
 
 @kernel()
@@ -216,9 +220,6 @@ def _row_sum(row):  # pragma: no cover - compiled
     return value
 
 
-_PAIRWISE_BLOCK = 128
-
-
 @kernel(inline="always")
 def _block_sum(a, lo, n):  # pragma: no cover - compiled
     """numpy's sum of ``a[lo:lo + n]``, ``n <= 128``: in order below 8 values, else eight
@@ -252,7 +253,8 @@ def _block_sum(a, lo, n):  # pragma: no cover - compiled
 @kernel()
 def _transition_rows(moves, prior, blend, zeros_of, otherwise):  # pragma: no cover - compiled
     """:func:`transition_rows` row by row, each operation as numpy's array expressions
-    of it did (``blend``, ``zeros_of`` zero-size when not given)."""
+    of it did (``blend``, ``zeros_of``, ``otherwise`` zero-size when not given: an
+    empty row then stays put, as numpy's copy of the identity's row did)."""
     n = moves.shape[0]
     rows = np.empty((n, n))
     counts = np.empty(n)
@@ -271,7 +273,7 @@ def _transition_rows(moves, prior, blend, zeros_of, otherwise):  # pragma: no co
         total = _row_sum(rows[i])
         if total == 0:
             for j in range(n):
-                rows[i, j] = otherwise[i, j]
+                rows[i, j] = otherwise[i, j] if otherwise.shape[0] > 0 else (1.0 if i == j else 0.0)
             total = _row_sum(rows[i])
         for j in range(n):
             rows[i, j] = rows[i, j] / total
