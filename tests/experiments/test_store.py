@@ -213,11 +213,28 @@ def test_cut_part_is_recomputed_on_rerun(tmp_path: Path) -> None:
     part.write_bytes(part.read_bytes()[:100])
     with pytest.warns(DamagedPartWarning, match="layout0001"):
         again = run_simulation(TINY, out, workers=1, progress=False)
-    pd.testing.assert_frame_equal(reference, again)
+    pd.testing.assert_frame_equal(reference, again, check_exact=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # repaired: no warning any more
         pd.testing.assert_frame_equal(reference, run_simulation(TINY, out, workers=1,
                                                                 progress=False))
+
+
+def test_gather_takes_this_runs_frames_as_their_files_read_back(tmp_path: Path) -> None:
+    frames = {f"t{i}": pd.DataFrame({
+        "policy": pd.Series(["greedy", "softmax", "always-on"][i:] + ["greedy"] * i),
+        "play": [2 - i, 1, i], "oracles_on": [True, False, i == 1],
+        "error_m": [0.5 + i, float("nan"), -0.0]}) for i in range(3)}
+    store = ResultStore(tmp_path / "o", _config())
+    for key, frame in frames.items():
+        store.save_part(key, frame)
+    kept = store.gather(list(frames), ["play", "policy"])  # this run's frames
+    read = ResultStore(tmp_path / "o", _config()).gather(list(frames), ["play", "policy"])
+    pd.testing.assert_frame_equal(kept, read, check_exact=True)
+    assert (pd.util.hash_pandas_object(kept) == pd.util.hash_pandas_object(read)).all()
+    # gathered once: a second gather reads the files
+    pd.testing.assert_frame_equal(store.gather(list(frames), ["play", "policy"]), read,
+                                  check_exact=True)
 
 
 def test_gather_names_a_missing_part(tmp_path: Path) -> None:

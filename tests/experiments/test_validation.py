@@ -150,7 +150,7 @@ def test_records_same_with_one_and_two_workers(data: ValidationData, tmp_path: P
         "A-run0000.parquet", "A-run0001.parquet", "A-run0002.parquet"]
     stamps = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "one" / "parts").iterdir()}
     again = run_validation(cfg, data, tmp_path / "one", workers=1, progress=False)
-    pd.testing.assert_frame_equal(one, again)
+    pd.testing.assert_frame_equal(one, again, check_exact=True)  # kept in memory / read back
     assert stamps == {p.name: p.stat().st_mtime_ns
                       for p in (tmp_path / "one" / "parts").iterdir()}
     with pytest.raises(GreenlocError, match="another configuration"):

@@ -118,6 +118,9 @@ class ResultStore:
         self.config = config
         self.inputs = dict(inputs or {})
         self.identity = run_identity(config, self.inputs)
+        self._saved: dict[str, pd.DataFrame] = {}
+        """The records of the tasks saved by this object, kept for :meth:`gather` (the
+        frame its file reads back as: a Parquet round trip is exact for these frames)."""
         self._claim()
         write_text(self.root / CONFIG_NAME, to_toml(config))
         parts = self.root / PARTS_DIR
@@ -191,6 +194,7 @@ class ResultStore:
             {**(table.schema.metadata or {}), _PART_META: json.dumps(stamp).encode()})
         write_with(self.part_path(key),
                    lambda fh: pq.write_table(table, fh, write_page_checksum=True), binary=True)
+        self._saved[key] = frame
 
     def load_part(self, key: str) -> pd.DataFrame | None:
         """The records of task ``key``; ``None`` if it has not finished or was damaged.
@@ -231,10 +235,16 @@ class ResultStore:
         return ""
 
     def gather(self, keys: Iterable[str], sort_by: list[str]) -> pd.DataFrame:
-        """All tasks' records in one frame, in a canonical order."""
+        """All tasks' records in one frame, in a canonical order.
+
+        A task saved by this object is taken as it was saved (and let go: gathered once),
+        one finished before (a resumed run) read from its file.
+        """
         frames = []
         for key in keys:
-            frame = self.load_part(key)
+            frame = self._saved.pop(key, None)
+            if frame is None:
+                frame = self.load_part(key)
             if frame is None:
                 raise GreenlocError(
                     f"{self.root}: the records of task {key} are missing or were damaged; "
