@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -11,7 +12,14 @@ from matplotlib.figure import Figure
 
 from greenloc.atomic import TEMP_SUFFIX, atomic_open, write_bytes, write_csv, write_text
 from greenloc.errors import GreenlocError
-from greenloc.reports.files import FigureJob, figure_stem, save_figure, save_figures, slug
+from greenloc.reports.files import (
+    FigureDrawing,
+    FigureJob,
+    figure_stem,
+    save_figure,
+    save_figures,
+    slug,
+)
 
 
 def _temps(folder: Path) -> list[Path]:
@@ -98,3 +106,35 @@ def test_figures_drawn_by_workers_are_those_drawn_here(tmp_path: Path) -> None:
     for mine, theirs in zip(here, there, strict=True):
         assert mine[0].read_bytes() == theirs[0].read_bytes()
     assert save_figures([], workers=2) == []
+
+
+def _slow_figure(seconds: float) -> Figure:
+    time.sleep(seconds)
+    return _line_figure([1.0, 2.0], "slow")
+
+
+def test_figures_drawn_meanwhile_come_back_in_order(tmp_path: Path) -> None:
+    with FigureDrawing(2) as drawing:
+        first = drawing.start([FigureJob(_line_figure, ([1.0, float(i)], f"a{i}"),
+                                         tmp_path / f"a{i}", ("png",)) for i in range(3)])
+        second = drawing.start([FigureJob(_line_figure, ([2.0, 1.0], "b"), tmp_path / "b",
+                                          ("png",))])
+        assert [p.name for [p] in drawing.paths(second)] == ["b.png"]
+        assert [p.name for [p] in drawing.paths(first)] == ["a0.png", "a1.png", "a2.png"]
+    with FigureDrawing(1) as here:  # one worker: drawn in this process when asked for
+        jobs = here.start([FigureJob(_line_figure, ([1.0], "c"), tmp_path / "c", ("png",))])
+        assert not (tmp_path / "c.png").exists()
+        assert here.paths(jobs) == [[tmp_path / "c.png"]]
+
+
+def test_an_error_meanwhile_stops_the_drawing_at_once(tmp_path: Path) -> None:
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), FigureDrawing(2) as drawing:
+        drawing.start([FigureJob(_slow_figure, (30.0,), tmp_path / f"s{i}", ("png",))
+                       for i in range(6)])
+        time.sleep(1.0)  # the workers have begun
+        processes = list((drawing._pool._processes or {}).values())  # type: ignore[union-attr]
+        raise KeyboardInterrupt
+    assert time.monotonic() - start < 20.0
+    assert processes and all(not p.is_alive() for p in processes)
+    assert not list(tmp_path.glob("*.png"))

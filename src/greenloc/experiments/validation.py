@@ -672,9 +672,13 @@ def run_validation_study(root: str | Path, out_dir: str | Path,
     others = {m: pd.concat(frames[(i + 1) * len(configs):(i + 2) * len(configs)],
                            ignore_index=True) for i, m in enumerate(methods)}
     saved = {c.scenario: c.to_dict() for c in configs}
-    notes = validation_notes(records, data, configs)
-    if others:
-        notes += "\n" + method_comparison_markdown(configs[0].method, records, others)
+
+    def notes() -> str:  # written while the report's figures are drawn
+        text = validation_notes(records, data, configs)
+        if others:
+            text += "\n" + method_comparison_markdown(configs[0].method, records, others)
+        return text
+
     report = write_validation_report(records, out, config=saved, notes=notes,
                                      workers=workers or default_workers())
     return records, report

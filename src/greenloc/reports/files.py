@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import os
 import signal
+import threading
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -20,6 +21,9 @@ from matplotlib.figure import Figure
 
 from greenloc.atomic import atomic_open
 from greenloc.reports import paper
+
+_STOP_S = 5.0
+"""Longest wait for a killed drawing worker to end."""
 
 
 def save_figure(fig: Figure, stem: str | os.PathLike[str],
@@ -58,28 +62,62 @@ def save_figures(jobs: Sequence[FigureJob], workers: int = 1) -> list[list[Path]
     its job alone, so its files are those drawn here, byte for byte); a report of many
     figures takes a fraction of the time on several cores.
     """
-    n = min(int(workers), len(jobs))
-    if n <= 1:
-        return [job() for job in jobs]
-    paths: dict[int, list[Path]] = {}
-    with ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn"),
-                             initializer=_ignore_sigint) as pool:
-        pending: dict[Future[list[Path]], int] = {}
-        for index, job in enumerate(jobs):
-            # a bounded number in flight: each job holds its records, pickled until run
-            while len(pending) >= 2 * n:
-                _collect(pending, paths)
-            pending[pool.submit(_save, job)] = index
-        while pending:
-            _collect(pending, paths)
-    return [paths[i] for i in range(len(jobs))]
+    with FigureDrawing(workers) as drawing:
+        return drawing.paths(drawing.start(jobs))
 
 
-def _collect(pending: dict[Future[list[Path]], int], paths: dict[int, list[Path]]) -> None:
-    """Wait for a job in flight to end and keep its paths."""
-    done, _ = wait(pending, return_when=FIRST_COMPLETED)
-    for future in done:
-        paths[pending.pop(future)] = future.result()
+class FigureDrawing:
+    """Figures drawn by ``workers`` worker processes while the caller goes on (writing
+    its tables, say); with one worker, each is drawn here when its paths are asked for.
+
+    Use it as a context manager: leaving it waits for the figures started, or, on an
+    exception (Ctrl-C), cancels those not begun and stops the workers at once.
+    """
+
+    def __init__(self, workers: int = 1) -> None:
+        self._workers = int(workers)
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> FigureDrawing:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        if self._pool is None:
+            return
+        if kind is None:
+            self._pool.shutdown(wait=True)
+            return
+        # no public handle on the processes or the executor's thread (left running, it
+        # could write to its closed wake-up pipe as the interpreter exits)
+        processes = list((self._pool._processes or {}).values())
+        manager: threading.Thread | None = getattr(self._pool, "_executor_manager_thread", None)
+        for process in processes:
+            process.kill()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.join(_STOP_S)
+        if manager is not None:
+            manager.join(_STOP_S)
+
+    def start(self, jobs: Sequence[FigureJob]) -> list[Future[list[Path]] | FigureJob]:
+        """Start drawing ``jobs``; pass the result to :meth:`paths`.
+
+        All are handed to the workers at once: the executor pickles a job only as a
+        worker is about to take it, so the jobs waiting cost no memory of their own.
+        """
+        if self._workers <= 1 or not jobs:
+            return list(jobs)
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self._workers,
+                                             mp_context=get_context("spawn"),
+                                             initializer=_ignore_sigint)
+        return [self._pool.submit(_save, job) for job in jobs]
+
+    @staticmethod
+    def paths(started: Sequence[Future[list[Path]] | FigureJob]) -> list[list[Path]]:
+        """Each started job's paths, in their order, once drawn (here, for a job that
+        no worker draws)."""
+        return [item.result() if isinstance(item, Future) else item() for item in started]
 
 
 def _save(job: FigureJob) -> list[Path]:

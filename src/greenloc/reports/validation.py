@@ -7,7 +7,7 @@ Markdown) and writes the files; see ``docs/reports.md`` for what each file holds
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +16,7 @@ import pandas as pd
 from greenloc.atomic import write_csv, write_text
 from greenloc.records import matched_policy
 from greenloc.reports import checks, figures, paper, positions, stats, text, validation_stats
-from greenloc.reports.files import FigureJob, figure_stem, save_figures, slug
+from greenloc.reports.files import FigureDrawing, FigureJob, figure_stem, slug
 from greenloc.reports.stats import Band, XAxis
 
 Entry = tuple[FigureJob, str, int | None]
@@ -100,7 +100,8 @@ def _positions_section(frame: pd.DataFrame) -> tuple[pd.DataFrame | None, str]:
 
 
 def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
-                            config: Mapping[str, Any] | None = None, notes: str = "", *,
+                            config: Mapping[str, Any] | None = None,
+                            notes: str | Callable[[], str] = "", *,
                             points: Sequence[float] = paper.POINTS,
                             window: float = validation_stats.DEFAULT_WINDOW, x: XAxis = "fraction",
                             bins: int = 20, band: Band = "std",
@@ -121,7 +122,9 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     ``figures/energy_tradeoff_<scenario>.png|pdf`` (with energy) and ``report.md``
     with the tables, the paired test, energy, headroom, the figures and ``notes``.
     Every file is written atomically; the records are checked first. ``workers``
-    processes draw the figures (:func:`~greenloc.reports.files.save_figures`).
+    processes draw the figures (:class:`~greenloc.reports.files.FigureDrawing`) while
+    this process writes the tables; ``notes`` may be a function returning them, called
+    meanwhile too.
     """
     checks.check_band(band)
     checks.check_x(x, bins)
@@ -132,46 +135,50 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
     pts = checks.check_points(points)
     window = checks.check_window(window)
     out = Path(out_dir)
-    t1 = validation_stats.table1(frame, pts, window=window)
-    t2 = validation_stats.table2(frame, pts)
     scenarios = sorted(frame["scenario"].unique())
-    tests = {s: validation_stats.reinforced_vs_control_test(frame, s, window=window)
-             for s in scenarios}
-    paired = pd.concat([t.assign(scenario=s) for s, t in tests.items()], ignore_index=True)
-    paired = paired[["scenario", *[c for c in paired.columns if c != "scenario"]]]
-    t1_md, t2_md = text.table1_markdown(t1), text.table2_markdown(t2)
     by_position, positions_md = _positions_section(frame)  # checks position before writing
+    with FigureDrawing(workers) as drawing:  # drawn meanwhile, by the workers
+        by_scenario = [_scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
+                                         band=band, formats=formats) for scenario in scenarios]
+        scenario_figures = drawing.start([job for part in by_scenario for job, _, _ in part])
+        t1 = validation_stats.table1(frame, pts, window=window)
+        t2 = validation_stats.table2(frame, pts)
+        tests = {s: validation_stats.reinforced_vs_control_test(frame, s, window=window)
+                 for s in scenarios}
+        paired = pd.concat([t.assign(scenario=s) for s, t in tests.items()], ignore_index=True)
+        paired = paired[["scenario", *[c for c in paired.columns if c != "scenario"]]]
+        t1_md, t2_md = text.table1_markdown(t1), text.table2_markdown(t2)
 
-    write_csv(out / "table1.csv", t1)
-    write_csv(out / "table2.csv", t2)
-    write_text(out / "table1.md", "### Table 1: SPHERE distance error\n\n" + t1_md)
-    write_text(out / "table2.md", "### Table 2: SPHERE dependence on oracles\n\n" + t2_md)
-    write_csv(out / "paired_test.csv", paired)
-    accuracy_md = ""
-    if "n_labelled" in frame.columns and validation_stats.validation_accuracies(frame):
-        accuracy = validation_stats.stream_accuracy(frame)
-        write_csv(out / "accuracy.csv", accuracy)
-        accuracy_md = text.stream_accuracy_markdown(accuracy)
-    if by_position is not None:
-        write_csv(out / "accuracy_by_position.csv", by_position)
-    oracle_md = ""
-    if "oracle_seconds" in frame.columns:
-        use = validation_stats.oracle_use(frame)
-        write_csv(out / "oracle_use.csv", use)
-        oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
-    energy_at, energy_figures = (None, []) if energy_problem is not None else _energy_tables(
-        frame, out, scenarios, points=pts, window=window, band=band, formats=formats)
-    headroom = _headroom_section(frame, out)
-    duty_cycles = validation_stats.duty_cycle_comparison(frame)
-    duty_cycle_md = ""
-    if not duty_cycles.empty:
-        write_csv(out / "duty_cycles.csv", duty_cycles)
-        duty_cycle_md = text.duty_cycle_markdown(duty_cycles)
-    by_scenario = [_scenario_figures(frame, scenario, out / "figures", x=x, bins=bins,
-                                     band=band, formats=formats) for scenario in scenarios]
-    entries = [*energy_figures, *(e for part in by_scenario for e in part)]
-    saved = iter(save_figures([job for job, _, _ in entries], workers))  # in their order
-    energy_md = _figure_lines(energy_figures, saved)
+        write_csv(out / "table1.csv", t1)
+        write_csv(out / "table2.csv", t2)
+        write_text(out / "table1.md", "### Table 1: SPHERE distance error\n\n" + t1_md)
+        write_text(out / "table2.md", "### Table 2: SPHERE dependence on oracles\n\n" + t2_md)
+        write_csv(out / "paired_test.csv", paired)
+        accuracy_md = ""
+        if "n_labelled" in frame.columns and validation_stats.validation_accuracies(frame):
+            accuracy = validation_stats.stream_accuracy(frame)
+            write_csv(out / "accuracy.csv", accuracy)
+            accuracy_md = text.stream_accuracy_markdown(accuracy)
+        if by_position is not None:
+            write_csv(out / "accuracy_by_position.csv", by_position)
+        oracle_md = ""
+        if "oracle_seconds" in frame.columns:
+            use = validation_stats.oracle_use(frame)
+            write_csv(out / "oracle_use.csv", use)
+            oracle_md = "## Oracle use\n\n" + text.oracle_markdown(use)
+        energy_at, energy_figures = (None, []) if energy_problem is not None else \
+            _energy_tables(frame, out, scenarios, points=pts, window=window, band=band,
+                           formats=formats)
+        energy_started = drawing.start([job for job, _, _ in energy_figures])
+        headroom = _headroom_section(frame, out)
+        duty_cycles = validation_stats.duty_cycle_comparison(frame)
+        duty_cycle_md = ""
+        if not duty_cycles.empty:
+            write_csv(out / "duty_cycles.csv", duty_cycles)
+            duty_cycle_md = text.duty_cycle_markdown(duty_cycles)
+        notes_md = notes() if callable(notes) else notes
+        energy_md = _figure_lines(energy_figures, iter(drawing.paths(energy_started)))
+        saved = iter(drawing.paths(scenario_figures))  # in their order
     energy = text.skipped_energy(energy_problem) if energy_problem is not None \
         else text.validation_energy_section(validation_stats.validation_energy(frame),
                                             energy_at, energy_md)
@@ -180,8 +187,8 @@ def write_validation_report(records: pd.DataFrame, out_dir: str | Path,
         figure_md += [f"### Scenario {scenario}\n", *_figure_lines(part, saved)]
     report = text.validation_report(
         n_plays=len(frame), counts=validation_stats.run_counts(frame), points=pts, window=window,
-        x=x, bins=bins, band=band, config=config, notes=notes, table1_md=t1_md, table2_md=t2_md,
-        tests=tests, oracle_md=oracle_md, energy=energy, headroom=headroom, figures=figure_md,
-        accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md, positions_md=positions_md,
-        by_position=by_position is not None and not by_position.empty)
+        x=x, bins=bins, band=band, config=config, notes=notes_md, table1_md=t1_md,
+        table2_md=t2_md, tests=tests, oracle_md=oracle_md, energy=energy, headroom=headroom,
+        figures=figure_md, accuracy_md=accuracy_md, duty_cycle_md=duty_cycle_md,
+        positions_md=positions_md, by_position=by_position is not None and not by_position.empty)
     return write_text(out / "report.md", report)
