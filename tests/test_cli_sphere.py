@@ -169,9 +169,14 @@ def test_reproduce_runs_scenarios_a_b_leave_one_out_and_sequential(sphere_dir: P
                    'policies = ["greedy"]\n')
     out = tmp_path / "all"
     result = CliRunner().invoke(main, ["reproduce", "--out", str(out), "--config", str(cfg),
-                                       "--sphere", str(sphere_dir), "--workers", "1",
+                                       "--sphere", str(sphere_dir), "--workers", "2",
                                        "--no-progress"])
     assert result.exit_code == 0, result.output
+    # the simulation's report written by a process of its own during the SPHERE study
+    lines = result.output.splitlines()
+    assert lines.index(f"simulation report: {out / 'simulation' / 'report.md'}") > next(
+        i for i, line in enumerate(lines) if line.startswith("validation: "))
+    assert "## " in (out / "simulation" / "report.md").read_text()
     records = pd.read_parquet(out / "sphere" / "records.parquet")
     assert sorted(records["scenario"].unique()) == ["A", "B", "L", "S"]
     assert (out / "sphere" / "scenario-A" / "parts" / "A-run0001.parquet").is_file()

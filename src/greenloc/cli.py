@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import gc
@@ -9,7 +10,7 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -272,6 +273,32 @@ def _simulation_config(file_values: dict[str, Any] | None, config_file: Path | N
     return config
 
 
+@contextlib.contextmanager
+def _simulation_then_report(out: Path, config: SimulationConfig, workers: int | None,
+                            dask_scheduler: str | None,
+                            progress: bool) -> Iterator[Callable[[], Path]]:
+    """The simulation study's records, then its report written meanwhile by a process
+    of its own while the caller runs the next study (one core is idle otherwise: the
+    report is one process's work); the report's path once written. One local worker:
+    the report is written here first, as the study alone writes it."""
+    from greenloc.experiments.runner import default_workers, in_background
+    from greenloc.experiments.simulation import run_simulation, write_study_report
+
+    if dask_scheduler is None and (workers or default_workers()) <= 1:
+        report = _run_simulation(out, config, workers, dask_scheduler, progress)
+        yield lambda: report
+        return
+    start = time.perf_counter()
+    records = run_simulation(config, out, workers=workers, dask_scheduler=dask_scheduler,
+                             progress=progress)
+    click.echo(f"simulation: {len(records)} plays in {time.perf_counter() - start:.1f} s -> "
+               f"{out / 'records.parquet'}; its report is written meanwhile")
+    del records
+    with in_background(write_study_report, out, config) as written:
+        yield written.result
+    click.echo(f"simulation report: {written.result()}")
+
+
 def _run_simulation(out: Path, config: SimulationConfig, workers: int | None,
                     dask_scheduler: str | None, progress: bool) -> Path:
     from greenloc.experiments.simulation import run_simulation_study
@@ -342,23 +369,25 @@ def reproduce(out: Path, config_file: Path | None, sphere: Path | None, workers:
         for name in (LEAVE_ONE_OUT, SEQUENTIAL):
             configs.append(balanced_config(name, base, len(loaded.data.sequences)))
             check_config_on_data(loaded.data, configs[-1])
-    sim_report = _run_simulation(out / "simulation", config, workers, dask_scheduler,
-                                 not no_progress)
-    studies: list[tuple[str, Path | None, str]] = [
-        ("Simulation study (paper section 4, Figs 2-10)", sim_report, "")]
+    sim_title = "Simulation study (paper section 4, Figs 2-10)"
     if root is None or loaded is None:
+        sim_report = _run_simulation(out / "simulation", config, workers, dask_scheduler,
+                                     not no_progress)
         skip = (f"No SPHERE data found: pass --sphere PATH or set {ENV_VAR}=PATH to include "
                 "the validation on real data.")
         click.echo(f"sphere: skipped. {skip}")
-        studies.append(("SPHERE validation (paper section 5)", None, skip))
+        studies = [(sim_title, sim_report, ""), ("SPHERE validation (paper section 5)", None,
+                                                 skip)]
     else:
-        sphere_report = _run_validation_study(root, out / "sphere", configs, workers,
-                                              dask_scheduler, not no_progress, loaded,
-                                              compare_methods=("paper",))
-        studies.append((
+        with _simulation_then_report(out / "simulation", config, workers, dask_scheduler,
+                                     not no_progress) as sim_written:
+            sphere_report = _run_validation_study(root, out / "sphere", configs, workers,
+                                                  dask_scheduler, not no_progress, loaded,
+                                                  compare_methods=("paper",))
+        studies = [(sim_title, sim_written(), ""), (
             "SPHERE validation (paper section 5, Tables 1-2, Figs 14-19), scenarios A and B, "
             "L, leave one recording out, and S, recordings streamed in sequence", sphere_report,
-            _balanced_note(configs[-2].runs, configs[-1].runs, len(loaded.data.sequences))))
+            _balanced_note(configs[-2].runs, configs[-1].runs, len(loaded.data.sequences)))]
     click.echo(f"report: {write_index_report(out, studies)}")
 
 

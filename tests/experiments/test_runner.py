@@ -167,6 +167,33 @@ def test_a_stopped_pool_leaves_no_executor_thread_running() -> None:
     assert not [p for p in processes if p.is_alive()]
 
 
+def _raise_greenloc(message: str) -> None:
+    raise GreenlocError(message)
+
+
+def test_a_call_in_the_background_returns_or_raises_what_it_did() -> None:
+    with runner.in_background(os.getpid) as pid:
+        assert pid.result() != os.getpid()
+    with runner.in_background(_raise_greenloc, "bad records") as failed:
+        with pytest.raises(GreenlocError, match="bad records"):
+            failed.result()
+
+
+def test_leaving_on_an_error_kills_the_background_process_at_once() -> None:
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt), runner.in_background(time.sleep, 60) as busy:
+        deadline = time.monotonic() + 60
+        while not busy.running():
+            assert time.monotonic() < deadline, "the call did not start in 60 s"
+            time.sleep(0.01)
+        [pool] = runner._POOLS
+        processes = list(pool._processes.values())  # type: ignore[union-attr]
+        raise KeyboardInterrupt
+    assert time.monotonic() - start < 30
+    assert processes and not [p for p in processes if p.is_alive()]
+    assert not runner._POOLS
+
+
 def test_watchdog_ends_an_orphaned_worker() -> None:
     """The watchdog exits as soon as the parent is not the one it was started by."""
     code = ("import os; from greenloc.experiments.runner import _watch_parent; "

@@ -27,7 +27,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Generator, Iterator, Sequence
+from collections.abc import Callable, Generator, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -372,6 +372,29 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
         process.join(_STOP_WORKER_S)
     if manager is not None:
         manager.join(_STOP_WORKER_S)
+
+
+@contextlib.contextmanager
+def in_background(call: Callable[..., Any], *args: Any) -> Iterator[Future[Any]]:
+    """``call(*args)`` run by a process of its own (spawned, a local worker as the pools'
+    are) while the caller goes on; ``result()`` of the future waits for it and raises
+    what it raised. Leaving on an exception (Ctrl-C) kills that process at once.
+    ``call`` is a module-level function, its arguments picklable."""
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
+                               initializer=_init_worker, initargs=(os.getpid(), None))
+    _POOLS.add(pool)
+    finished = False
+    try:
+        with _sigint_blocked():  # the process starts here, with SIGINT held back
+            future = pool.submit(call, *args)
+        yield future
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            _stop_pool(pool)
+        _POOLS.discard(pool)
 
 
 # ----------------------------------------------------------------------------- Dask

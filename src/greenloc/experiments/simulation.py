@@ -93,6 +93,14 @@ def run_simulation(config: SimulationConfig, out_dir: str | Path, *, workers: in
     return records
 
 
+def write_study_report(out_dir: str | Path, config: SimulationConfig) -> Path:
+    """Write the report of the study in ``out_dir`` from its ``records.parquet``; its path."""
+    from greenloc.reports import write_simulation_report
+
+    records = pd.read_parquet(Path(out_dir) / "records.parquet")
+    return write_simulation_report(records, out_dir, config=config.to_dict())
+
+
 def run_simulation_study(config: SimulationConfig, out_dir: str | Path, *,
                          workers: int | None = None, dask_scheduler: str | None = None,
                          progress: bool = True) -> tuple[pd.DataFrame, Path]:
