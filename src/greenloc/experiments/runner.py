@@ -313,16 +313,11 @@ def _call(task: Task) -> pd.DataFrame:
 
 def _execute_pool(tasks: Sequence[Task], n: int,
                   shared: Any) -> Iterator[tuple[str, pd.DataFrame]]:
-    ctx = get_context("spawn")  # no fork of a process holding numba threads
-    pool = ProcessPoolExecutor(max_workers=min(n, len(tasks)), mp_context=ctx,
-                               initializer=_init_worker, initargs=(os.getpid(), shared))
     pending: dict[Future[pd.DataFrame], str] = {}
     queue = deque(tasks)
     # keep a bounded number of tasks in flight so finished ones are saved early
     limit = 2 * n
-    finished = False
-    _POOLS.add(pool)
-    try:
+    with _local_pool(min(n, len(tasks)), shared) as pool:
         while queue or pending:
             while queue and len(pending) < limit:
                 task = queue.popleft()
@@ -332,12 +327,24 @@ def _execute_pool(tasks: Sequence[Task], n: int,
             for fut in done:
                 key = pending.pop(fut)
                 yield key, _pool_result(fut, key)
-        finished = True
+
+
+@contextlib.contextmanager
+def _local_pool(n: int, shared: Any) -> Iterator[ProcessPoolExecutor]:
+    """``n`` local workers (spawned: no fork of a process holding numba threads).
+    Left normally, it waits for them to end; left on an exception (Ctrl-C, its
+    generator closed early) it kills them at once (:func:`_stop_pool`)."""
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn"),
+                               initializer=_init_worker, initargs=(os.getpid(), shared))
+    _POOLS.add(pool)
+    try:
+        yield pool
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    else:
+        pool.shutdown(wait=True)
     finally:
-        if finished:
-            pool.shutdown(wait=True)
-        else:
-            _stop_pool(pool)
         _POOLS.discard(pool)
 
 
@@ -380,21 +387,10 @@ def in_background(call: Callable[..., Any], *args: Any) -> Iterator[Future[Any]]
     are) while the caller goes on; ``result()`` of the future waits for it and raises
     what it raised. Leaving on an exception (Ctrl-C) kills that process at once.
     ``call`` is a module-level function, its arguments picklable."""
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"),
-                               initializer=_init_worker, initargs=(os.getpid(), None))
-    _POOLS.add(pool)
-    finished = False
-    try:
+    with _local_pool(1, None) as pool:
         with _sigint_blocked():  # the process starts here, with SIGINT held back
             future = pool.submit(call, *args)
         yield future
-        finished = True
-    finally:
-        if finished:
-            pool.shutdown(wait=True)
-        else:
-            _stop_pool(pool)
-        _POOLS.discard(pool)
 
 
 # ----------------------------------------------------------------------------- Dask
