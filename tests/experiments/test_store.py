@@ -225,7 +225,7 @@ def test_gather_takes_this_runs_frames_as_their_files_read_back(tmp_path: Path) 
         "policy": pd.Series(["greedy", "softmax", "always-on"][i:] + ["greedy"] * i),
         "play": [2 - i, 1, i], "oracles_on": [True, False, i == 1],
         "error_m": [0.5 + i, float("nan"), -0.0]}) for i in range(3)}
-    store = ResultStore(tmp_path / "o", _config())
+    store = ResultStore(tmp_path / "o", _config(), keep_saved=True)
     for key, frame in frames.items():
         store.save_part(key, frame)
     kept = store.gather(list(frames), ["play", "policy"])  # this run's frames

@@ -101,6 +101,11 @@ class ResultStore:
     inputs : mapping, optional
         Fingerprint of the input data (see :func:`input_fingerprint`); none for a
         run without input files.
+    keep_saved : bool, default False
+        Keep the records of the tasks this object saves, for :meth:`gather` to take
+        instead of reading their files back: for a study of many small parts (the
+        validation's 1 632, 6 ms each to read), at the cost of holding them in memory
+        during the run.
 
     Raises
     ------
@@ -110,7 +115,7 @@ class ResultStore:
     """
 
     def __init__(self, root: str | Path, config: dict[str, Any],
-                 inputs: Mapping[str, str] | None = None) -> None:
+                 inputs: Mapping[str, str] | None = None, *, keep_saved: bool = False) -> None:
         self.root = Path(root)
         if self.root.exists() and not self.root.is_dir():
             raise GreenlocError(f"{self.root}: exists and is not a folder")
@@ -118,9 +123,11 @@ class ResultStore:
         self.config = config
         self.inputs = dict(inputs or {})
         self.identity = run_identity(config, self.inputs)
+        self._keep_saved = keep_saved
         self._saved: dict[str, pd.DataFrame] = {}
-        """The records of the tasks saved by this object, kept for :meth:`gather` (the
-        frame its file reads back as: a Parquet round trip is exact for these frames)."""
+        """With ``keep_saved``, the records of the tasks saved by this object, for
+        :meth:`gather` (the frame its file reads back as: a Parquet round trip is exact
+        for these frames)."""
         self._claim()
         write_text(self.root / CONFIG_NAME, to_toml(config))
         parts = self.root / PARTS_DIR
@@ -194,7 +201,8 @@ class ResultStore:
             {**(table.schema.metadata or {}), _PART_META: json.dumps(stamp).encode()})
         write_with(self.part_path(key),
                    lambda fh: pq.write_table(table, fh, write_page_checksum=True), binary=True)
-        self._saved[key] = frame
+        if self._keep_saved:
+            self._saved[key] = frame
 
     def load_part(self, key: str) -> pd.DataFrame | None:
         """The records of task ``key``; ``None`` if it has not finished or was damaged.
@@ -237,8 +245,8 @@ class ResultStore:
     def gather(self, keys: Iterable[str], sort_by: list[str]) -> pd.DataFrame:
         """All tasks' records in one frame, in a canonical order.
 
-        A task saved by this object is taken as it was saved (and let go: gathered once),
-        one finished before (a resumed run) read from its file.
+        With ``keep_saved``, a task saved by this object is taken as it was saved (and
+        let go: gathered once); the others are read from their files.
         """
         frames = []
         for key in keys:

@@ -491,7 +491,7 @@ def run_validations(studies: Sequence[tuple[str, ValidationConfig, Path]],
     """
     remaps = {k: v for k, v in sorted(data.remaps.items()) if v}
     stores = [ResultStore(where, {"validation": config.to_dict(), "camera_remaps": remaps,
-                                  **(extra_config or {})}, inputs=inputs)
+                                  **(extra_config or {})}, inputs=inputs, keep_saved=True)
               for _, config, where in studies]
     peers = None
     if peers_dir is not None:
