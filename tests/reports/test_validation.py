@@ -250,6 +250,26 @@ def test_write_validation_report(records: pd.DataFrame, tmp_path: Path) -> None:
     assert not [p for p in out.rglob("*") if p.name.endswith(TEMP_SUFFIX)]
 
 
+def test_report_drawn_by_workers_is_the_report_drawn_here(records: pd.DataFrame,
+                                                          tmp_path: Path) -> None:
+    """Two workers draw the figures while this process writes the tables and the notes
+    (a function, called meanwhile): the same files, byte for byte (PNG, tables, text)."""
+    def notes() -> str:
+        return "Notes written while the figures are drawn."
+
+    here = write_validation_report(records, tmp_path / "here", notes=notes(),
+                                   formats=("png",))
+    there = write_validation_report(records, tmp_path / "there", notes=notes,
+                                    formats=("png",), workers=2)
+    assert notes() in there.read_text(encoding="utf-8")
+    files = sorted(p.relative_to(here.parent) for p in here.parent.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(there.parent) for p in there.parent.rglob("*")
+                           if p.is_file())
+    assert any(p.suffix == ".png" for p in files)
+    for name in files:
+        assert (here.parent / name).read_bytes() == (there.parent / name).read_bytes(), name
+
+
 def test_report_without_oracle_seconds(records: pd.DataFrame, tmp_path: Path) -> None:
     small = records[(records["scenario"] == "A") & (records["policy"] == "greedy")]
     report = write_validation_report(small.drop(columns="oracle_seconds"), tmp_path,
