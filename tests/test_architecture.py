@@ -11,13 +11,15 @@ from pathlib import Path
 import greenloc
 
 ROOT = Path(greenloc.__file__).parent
-BASE = {"errors", "seeding", "atomic", "geometry", "observations", "records", "settings"}
+BASE = {"errors", "seeding", "atomic", "geometry", "observations", "records", "settings",
+        "processes"}
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "seeding": {"errors"},
     "geometry": {"errors"},
     "records": {"errors"},
     "atomic": {"errors"},
+    "processes": set(),
     "settings": {"errors"},
     "observations": {"errors", "geometry"},
     "hmm": {"errors"},
@@ -35,7 +37,8 @@ ALLOWED: dict[str, set[str]] = {
                        "experiments"},  # experiments: the scoring and the episode only
     "live": BASE | {"reestimate", "agents", "localiser", "controller", "energy",
                     "home"},
-    "reports": {"errors", "atomic", "records", "energy"},  # energy: the one share-saved rule
+    "reports": {"errors", "atomic", "records", "energy", "processes"},  # energy: the one
+    # share-saved rule; processes: stopping the drawing workers
     "energy": {"errors"},
 }
 

@@ -25,6 +25,7 @@ from greenloc.experiments.config import SimulationConfig
 from greenloc.experiments.runner import RESUME_HINT, run_task_batches, run_tasks
 from greenloc.experiments.simulation import run_simulation
 from greenloc.experiments.store import ResultStore, StoreSet
+from greenloc.processes import stop_pool
 
 TINY = SimulationConfig(aps=(5,), cells=(10,), coverage=(0.5,), layouts=2, plays=3, steps=10,
                         policies=("greedy",))
@@ -162,7 +163,7 @@ def test_a_stopped_pool_leaves_no_executor_thread_running() -> None:
         time.sleep(0.01)
     manager = pool._executor_manager_thread  # type: ignore[attr-defined]
     processes = list(pool._processes.values())
-    runner._stop_pool(pool)
+    stop_pool(pool)
     assert manager is not None and not manager.is_alive()
     assert not [p for p in processes if p.is_alive()]
 

@@ -41,11 +41,11 @@ from tqdm.auto import tqdm
 
 from greenloc.errors import GreenlocError
 from greenloc.experiments.store import SEP, ResultStore, StoreSet
+from greenloc.processes import stop_pool
 
 RESUME_HINT = "finished tasks are saved; run the same command again to resume"
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _WATCH_PARENT_S = 0.5
-_STOP_WORKER_S = 5.0
 _WAIT_S = 0.25
 """Longest wait for a task without the main thread running Python: a Ctrl-C that the
 kernel hands to another of its threads (pyarrow's, say) is acted on at the main
@@ -333,14 +333,14 @@ def _execute_pool(tasks: Sequence[Task], n: int,
 def _local_pool(n: int, shared: Any) -> Iterator[ProcessPoolExecutor]:
     """``n`` local workers (spawned: no fork of a process holding numba threads).
     Left normally, it waits for them to end; left on an exception (Ctrl-C, its
-    generator closed early) it kills them at once (:func:`_stop_pool`)."""
+    generator closed early) it kills them at once (:func:`~greenloc.processes.stop_pool`)."""
     pool = ProcessPoolExecutor(max_workers=n, mp_context=get_context("spawn"),
                                initializer=_init_worker, initargs=(os.getpid(), shared))
     _POOLS.add(pool)
     try:
         yield pool
     except BaseException:
-        _stop_pool(pool)
+        stop_pool(pool)
         raise
     else:
         pool.shutdown(wait=True)
@@ -356,29 +356,6 @@ def _pool_result(fut: Future[pd.DataFrame], key: str) -> pd.DataFrame:
             f"a worker process died while running task {key} ({exc}); {RESUME_HINT}. From a "
             "script, start the study under `if __name__ == '__main__':` (workers are spawned "
             "processes), or pass workers=1") from None
-
-
-def _stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Kill the workers at once, whatever they are doing (running a task, compiling
-    the kernels, starting up): their tasks in flight are lost either way, and a worker
-    busy in compiled code would answer a gentler signal only when done. The executor
-    then fails the pending tasks itself (cancelling them first would have its thread
-    fail on them, with a traceback, in Python 3.11).
-
-    The executor's thread is waited for too: left running, it could close its wake-up
-    pipe while the interpreter's exit writes to it (a race of Python 3.11's
-    ``concurrent.futures``), which prints an ``OSError`` traceback after the one line."""
-    # the executor has no public handle on its processes or its thread; without ending
-    # the processes, shutdown waits for the running tasks
-    processes = list((pool._processes or {}).values())
-    manager: threading.Thread | None = getattr(pool, "_executor_manager_thread", None)
-    for process in processes:
-        process.kill()
-    pool.shutdown(wait=False)
-    for process in processes:
-        process.join(_STOP_WORKER_S)
-    if manager is not None:
-        manager.join(_STOP_WORKER_S)
 
 
 @contextlib.contextmanager

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import signal
-import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -20,10 +19,8 @@ from typing import Any
 from matplotlib.figure import Figure
 
 from greenloc.atomic import atomic_open
+from greenloc.processes import stop_pool
 from greenloc.reports import paper
-
-_STOP_S = 5.0
-"""Longest wait for a killed drawing worker to end."""
 
 
 def save_figure(fig: Figure, stem: str | os.PathLike[str],
@@ -71,7 +68,7 @@ class FigureDrawing:
     its tables, say); with one worker, each is drawn here when its paths are asked for.
 
     Use it as a context manager: leaving it waits for the figures started, or, on an
-    exception (Ctrl-C), cancels those not begun and stops the workers at once.
+    exception (Ctrl-C), stops the workers at once (the figures not begun are not drawn).
     """
 
     def __init__(self, workers: int = 1) -> None:
@@ -87,17 +84,7 @@ class FigureDrawing:
         if kind is None:
             self._pool.shutdown(wait=True)
             return
-        # no public handle on the processes or the executor's thread (left running, it
-        # could write to its closed wake-up pipe as the interpreter exits)
-        processes = list((self._pool._processes or {}).values())
-        manager: threading.Thread | None = getattr(self._pool, "_executor_manager_thread", None)
-        for process in processes:
-            process.kill()
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.join(_STOP_S)
-        if manager is not None:
-            manager.join(_STOP_S)
+        stop_pool(self._pool)
 
     def start(self, jobs: Sequence[FigureJob]) -> list[Future[list[Path]] | FigureJob]:
         """Start drawing ``jobs``; pass the result to :meth:`paths`.
