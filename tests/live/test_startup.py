@@ -245,15 +245,18 @@ def test_reconnects_within_2_s_of_the_brokers_return(home: dict[str, Path], make
         time.sleep(6.0)  # long enough for any backoff to reach its longest
         broker.start()
         back = time.monotonic()
-        seen = threading.Event()
+        online = threading.Event()
         watcher = paho.Client(CallbackAPIVersion.VERSION2, client_id="watcher")
         watcher.username_pw_set("admin", USERS["admin"])
-        watcher.on_message = lambda *_: seen.set()
+        watcher.on_message = lambda _c, _u, m: m.payload == b"online" and online.set()
         watcher.connect("127.0.0.1", broker.port)
-        watcher.subscribe("frigate/+/detect/set", 1)  # sent again on every connection
+        # Retained and sent on every connection, by a broker that kept nothing: seen as
+        # soon as the watcher subscribes if the service came back first, when it comes
+        # back otherwise (its switch commands, not retained, could pass before that).
+        watcher.subscribe("greenloc/status", 1)
         watcher.loop_start()
         try:
-            assert seen.wait(10), log.read_text()
+            assert online.wait(10), log.read_text()
             assert time.monotonic() - back < 2.0, log.read_text()
         finally:
             watcher.loop_stop()
@@ -262,6 +265,7 @@ def test_reconnects_within_2_s_of_the_brokers_return(home: dict[str, Path], make
         assert stop(serve, log) == 0, log.read_text()
     text = log.read_text()
     assert "lost the broker" in text and "(again, after" in text
+    assert text.count("switches to their safe state") == 2  # asked again on reconnecting
     assert text.count("cannot reach the broker") <= 1  # one line, not one per try
 
 
