@@ -92,33 +92,31 @@ def _emission_tables(means, stds, hearprob):  # pragma: no cover - compiled
 
 
 @kernel(inline="always")
-def _emission_row(x_t, mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
-                  row):  # pragma: no cover - compiled
-    """row = log-likelihood of the readings x_t plus evidence[b, t]; a NaN reading adds
-    ``miss[k]`` (log of the AP's miss probability) with hearing when the AP heard at
-    least once in the sequence (``alive[k]``), nothing otherwise."""
+def _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, out,
+                  r):  # pragma: no cover - compiled
+    """out[r] = log-likelihood of the readings x_b[t] plus evidence[b, t]; a NaN reading
+    adds ``miss[k]`` (log of the AP's miss probability) with hearing when the AP heard at
+    least once in the sequence (``alive[k]``), nothing otherwise.
+
+    (The tables are indexed, not sliced into rows: a slice per AP and step cost more
+    than the arithmetic.)"""
     n_aps, n_states = mu.shape
     hearing = miss.shape[0] > 0
     for j in range(n_states):
-        row[j] = 0.0
+        out[r, j] = 0.0
     for k in range(n_aps):
-        xv = x_t[k]
+        xv = x_b[t, k]
         if math.isnan(xv):
             if hearing and alive[k]:
-                miss_k = miss[k]
                 for j in range(n_states):
-                    row[j] += miss_k[j]
+                    out[r, j] += miss[k, j]
             continue
-        mu_k = mu[k]
-        inv_k = inv[k]
-        norm_k = norm[k]
         for j in range(n_states):
-            z = (xv - mu_k[j]) * inv_k[j]
-            row[j] += norm_k[j] - 0.5 * z * z
+            z = (xv - mu[k, j]) * inv[k, j]
+            out[r, j] += norm[k, j] - 0.5 * z * z
     if has_evidence:
-        ev = evidence[b, t]
         for j in range(n_states):
-            row[j] += ev[j]
+            out[r, j] += evidence[b, t, j]
 
 
 @kernel()
@@ -160,8 +158,8 @@ def emission_loglik(x, means, stds, hearprob, evidence, out):  # pragma: no cove
     for bt in prange(n_batch * n_steps):
         b = bt // n_steps
         t = bt - b * n_steps
-        _emission_row(x[b, t], mu, inv, norm, miss, alive[b], evidence, has_evidence, b, t,
-                      out[b, t])
+        _emission_row(x[b], t, mu, inv, norm, miss, alive[b], evidence, has_evidence, b, out[b],
+                      t)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -592,18 +590,30 @@ def _run_bounds(n_batch, n_runs):  # pragma: no cover - compiled
 
 
 @kernel()
-def _transition_tables(startprob, transmat):  # pragma: no cover - compiled
-    """Transposed and log tables, and whether the scaled scheme applies.
+def _log_tables(startprob, transmat, now):  # pragma: no cover - compiled
+    """``log startprob``, ``log transmat`` and its transpose: computed if ``now``, else
+    only allocated, for :func:`_fill_log_tables` (N^2 logarithms, which the guarded
+    pass never reads and the scaled forward pass does not either).
 
     (Outside the parallel kernels: array expressions there become parallel loops of
     their own, which are slow to compile and gain nothing at this size.)
     """
-    transmat_t = np.ascontiguousarray(transmat.T)
+    if not now:
+        n_states = transmat.shape[0]
+        return (np.empty(n_states), np.empty((n_states, n_states)),
+                np.empty((n_states, n_states)))
     log_transmat = np.log(transmat)
-    log_transmat_t = np.ascontiguousarray(log_transmat.T)
-    log_start = np.log(startprob)
-    dense = transmat.min() >= DENSE_MIN
-    return transmat_t, log_start, log_transmat, log_transmat_t, dense
+    return np.log(startprob), log_transmat, np.ascontiguousarray(log_transmat.T)
+
+
+@kernel()
+def _fill_log_tables(startprob, transmat, log_start, log_transmat,
+                     log_transmat_t):  # pragma: no cover - compiled
+    """Fill the tables that :func:`_log_tables` only allocated, as it computes them."""
+    computed = _log_tables(startprob, transmat, True)
+    log_start[:] = computed[0]
+    log_transmat[:, :] = computed[1]
+    log_transmat_t[:, :] = computed[2]
 
 
 @kernel()
@@ -622,15 +632,14 @@ def _has_tiny_move(transmat):  # pragma: no cover - compiled
 
 @kernel(inline="always")
 def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob, transmat,
-                 transmat_t, log_start, log_transmat, log_transmat_t, dense, tiny_moves,
-                 post_b):  # pragma: no cover - compiled
+                 transmat_t, log_start, log_transmat, log_transmat_t, logs_ready, dense,
+                 tiny_moves, post_b):  # pragma: no cover - compiled
     n_steps = x_b.shape[0]
     n_states = mu.shape[1]
     alive = _sequence_alive(x_b, miss)
     logb = np.empty((n_steps, n_states))
     for t in range(n_steps):
-        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
-                      logb[t])
+        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb, t)
     work = np.empty(n_states)
     work2 = np.empty(n_states)
     work3 = np.empty(n_states)
@@ -647,6 +656,9 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
                                         scale, work, beta, beta_new)
         if st != _STATUS_REDO:
             return ll, st, where
+    if not logs_ready[0]:
+        _fill_log_tables(startprob, transmat, log_start, log_transmat, log_transmat_t)
+        logs_ready[0] = True
     return _fb_log_one(logb, log_start, transmat, transmat_t, log_transmat, log_transmat_t,
                        post_b, work, work2, work3, beta, beta_new)
 
@@ -657,13 +669,16 @@ def forward_backward_serial(x, means, stds, hearprob, evidence, startprob, trans
     """Posterior marginals ``post`` (B, T, N), log-likelihoods, status and failing step."""
     mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
     has_evidence = evidence.shape[0] > 0
-    transmat_t, log_start, log_transmat, log_transmat_t, dense = _transition_tables(startprob,
-                                                                                    transmat)
+    transmat_t = _transpose(transmat)
+    dense = transmat.min() >= DENSE_MIN
     tiny_moves = _has_tiny_move(transmat)
+    # The guarded pass reads no log table: a sequence it gives up on has them computed.
+    logs_ready = np.array([dense or tiny_moves])
+    log_start, log_transmat, log_transmat_t = _log_tables(startprob, transmat, logs_ready[0])
     for b in range(x.shape[0]):
         ll, st, where = _fb_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                      startprob, transmat, transmat_t, log_start, log_transmat,
-                                     log_transmat_t, dense, tiny_moves, post[b])
+                                     log_transmat_t, logs_ready, dense, tiny_moves, post[b])
         loglik[b] = ll
         status[b] = st
         fail_step[b] = where
@@ -687,14 +702,14 @@ def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startpr
     n_states = mu.shape[1]
     alive = _sequence_alive(x_b, miss)
     rows = np.empty((2, n_states))
-    logb_t = np.empty(n_states)
+    logb_1 = np.empty((1, n_states))
+    logb_t = logb_1[0]
     sb = np.empty(n_states)
     work = np.empty(n_states)
     work2 = np.empty(n_states)
     ll = 0.0
     for t in range(n_steps):
-        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
-                      logb_t)
+        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb_1, 0)
         cur = rows[t & 1]
         prev = rows[(t + 1) & 1]
         if dense:
@@ -721,7 +736,8 @@ def forward_loglik_serial(x, means, stds, hearprob, evidence, startprob, transma
     """Log-likelihood of each sequence by the forward pass alone (same schemes)."""
     mu, inv, norm, miss = _emission_tables(means, stds, hearprob)
     has_evidence = evidence.shape[0] > 0
-    _, log_start, _, log_transmat_t, dense = _transition_tables(startprob, transmat)
+    dense = transmat.min() >= DENSE_MIN
+    log_start, _, log_transmat_t = _log_tables(startprob, transmat, not dense)  # the log scheme's
     for b in range(x.shape[0]):
         ll, st, where = _score_sequence(x[b], mu, inv, norm, miss, evidence, has_evidence, b,
                                         startprob, transmat, log_start, log_transmat_t, dense)
@@ -746,13 +762,13 @@ def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_s
     n_steps = x_b.shape[0]
     n_states = mu.shape[1]
     alive = _sequence_alive(x_b, miss)
-    logb_t = np.empty(n_states)
+    logb_1 = np.empty((1, n_states))
+    logb_t = logb_1[0]
     delta = np.empty(n_states)
     new_delta = np.empty(n_states)
     back = np.empty((n_steps, n_states), dtype=np.int64)
     for t in range(n_steps):
-        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
-                      logb_t)
+        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb_1, 0)
         if t == 0:
             for j in range(n_states):
                 delta[j] = log_startprob[j] + logb_t[j]
