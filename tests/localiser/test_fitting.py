@@ -5,6 +5,8 @@ learned as its reports where its stays pass the audit."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -210,8 +212,13 @@ def test_fit_from_any_evidence_is_a_valid_model(seed: int, n_windows: int, hard_
     np.testing.assert_allclose(model.transmat_.sum(axis=1), 1.0)
     assert (model.stds_ >= 1.0).all()
     assert ((model.hearprob_ > 0) & (model.hearprob_ < 1)).all()
-    # the covered windows: reported, or within a stay the weak reports bracket
-    spoken = (hard != NO_LABEL) | (weak != NO_LABEL) | (bracketed(weak, hard) != NO_LABEL)
+    # the covered windows: reported, or within a stay the weak reports bracket; the
+    # stays are bracketed by the reports the audit keeps, which may leave out every
+    # report of some locations: the union over the locations it may leave out
+    spoken = (hard != NO_LABEL) | (weak != NO_LABEL)
+    for left_out in itertools.product([False, True], repeat=N):
+        kept = np.where(np.array(left_out)[np.maximum(weak, 0)], NO_LABEL, weak)
+        spoken |= bracketed(kept, hard) != NO_LABEL
     covered = int((spoken & ~np.isnan(x).all(axis=1)).sum())
     assert sum(e.oracle_windows for e in start.evidence) <= covered + 1e-6
     for e in start.evidence:
