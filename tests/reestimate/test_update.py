@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from greenloc import GaussianHMM, GreenlocError
+from greenloc.observations import NO_LABEL
 from greenloc.reestimate import ReestimationConfig, one_hot, transition_counts, weighted_update
 
 
@@ -196,3 +197,49 @@ def test_the_compiled_pair_weights_are_the_papers_rule(n: int, m: int, weight: f
     expected = np.where(update & ~known, w if kappa > 0 else 1.0, expected)
     np.testing.assert_array_equal(got, expected)
     np.testing.assert_array_equal(learn, update & ~known)
+
+
+def _numpy_blended_rows(transmat: np.ndarray, labels: np.ndarray,
+                        cfg: ReestimationConfig) -> np.ndarray:
+    """The paper's transition blend as numpy array expressions (what the compiled pass
+    must give, bit for bit)."""
+    from greenloc.hmm.em import transition_rows
+
+    counts = transition_counts(labels, transmat.shape[0])
+    if cfg.keep_zero_transitions:
+        counts[transmat == 0.0] = 0.0
+    moves = counts.sum(axis=1)
+    share = np.divide(cfg.weight * moves, moves + cfg.transition_pseudocounts,
+                      out=np.zeros_like(moves), where=moves > 0)
+    return transition_rows(counts, (1 - share)[:, None] * transmat, blend=share)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 12), steps=st.integers(1, 80),
+       weight=st.floats(0.01, 1.0), kappa=st.sampled_from([0.0, 0.5, 10.0, 1e3]),
+       keep_zero=st.booleans())
+def test_the_transition_blend_is_numpys_bit_for_bit(seed: int, n: int, steps: int,
+                                                    weight: float, kappa: float,
+                                                    keep_zero: bool) -> None:
+    rng = np.random.default_rng(seed)
+    transmat = rng.random((n, n)) * (rng.random((n, n)) < 0.6)
+    transmat[np.arange(n), np.arange(n)] += 0.1
+    transmat /= transmat.sum(axis=1, keepdims=True)
+    labels = np.where(rng.random(steps) < 0.7, rng.integers(0, n, steps), NO_LABEL)
+    cfg = ReestimationConfig(weight=weight, transition_pseudocounts=kappa,
+                             keep_zero_transitions=keep_zero)
+    model = GaussianHMM.from_params(np.full(n, 1 / n), transmat, np.full((n, 1), -60.0),
+                                    np.full((n, 1), 4.0))
+    got = weighted_update(model, np.full((steps, 1), -61.0), labels=labels, config=cfg)
+    want = _numpy_blended_rows(transmat, labels, cfg)
+    assert got.transmat_.tobytes() == want.tobytes()
+
+
+def test_one_hot_is_numpys_table_and_refuses_labels_that_are_not_integers() -> None:
+    labels = np.array([2, NO_LABEL, 0, 2, 1], dtype=np.int32)
+    want = np.zeros((5, 3))
+    ok = labels != NO_LABEL
+    want[np.flatnonzero(ok), labels[ok]] = 1.0
+    assert one_hot(labels, 3).tobytes() == want.tobytes()
+    with pytest.raises(GreenlocError, match="labels must be integers"):
+        one_hot(np.array([0.0, 1.0]), 2)

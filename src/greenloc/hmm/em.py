@@ -164,8 +164,10 @@ def transition_rows(moves: FloatArray, prior: FloatArray | float, *,
     n = counts.shape[0]
     if counts.shape != (n, n):
         raise ValueError(f"moves must be (N, N), got {counts.shape}")
-    rows_prior = np.ascontiguousarray(np.broadcast_to(np.asarray(prior, dtype=np.float64),
-                                                      (n, n)))
+    rows_prior = (prior if isinstance(prior, np.ndarray) and prior.shape == (n, n)
+                  and prior.dtype == np.float64 and prior.flags.c_contiguous
+                  else np.ascontiguousarray(np.broadcast_to(np.asarray(prior, dtype=np.float64),
+                                                            (n, n))))
     shares = (np.zeros(0) if blend is None
               else np.ascontiguousarray(blend, dtype=np.float64).reshape(n))
     keep = (np.zeros((0, 0)) if zeros_of is None

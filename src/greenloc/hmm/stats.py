@@ -233,12 +233,25 @@ def one_hot(labels: IntArray, n_states: int) -> FloatArray:
     labels = np.asarray(labels)
     if labels.ndim != 1:
         raise GreenlocError(f"labels must be a vector (T,), got shape {labels.shape}")
-    if ((labels < NO_LABEL) | (labels >= n_states)).any():
+    if labels.dtype.kind not in "iu":
+        raise GreenlocError(f"labels must be integers, got {labels.dtype}")
+    out, in_range = _one_hot(labels.astype(np.int64, copy=False), n_states)
+    if not in_range:
         raise GreenlocError(f"labels must be in [0, {n_states}) or {NO_LABEL} for none")
-    out = np.zeros((labels.shape[0], n_states))
-    ok = labels != NO_LABEL
-    out[np.flatnonzero(ok), labels[ok]] = 1.0
     return out
+
+
+@kernel()
+def _one_hot(labels, n_states):  # pragma: no cover - compiled
+    """:func:`one_hot`'s table, and False (the table unfinished) at a label out of range."""
+    out = np.zeros((labels.shape[0], n_states))
+    for t in range(labels.shape[0]):
+        s = labels[t]
+        if s < NO_LABEL or s >= n_states:
+            return out, False
+        if s != NO_LABEL:
+            out[t, s] = 1.0
+    return out, True
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,5 +1,6 @@
 """Online re-estimation of the HMM from oracle evidence (update methods)."""
 
+from greenloc.hmm.stats import one_hot, transition_counts
 from greenloc.reestimate.adaptive import AdaptiveUpdate
 from greenloc.reestimate.evidence import PlayEvidence, UpdateMethod
 from greenloc.reestimate.paper import LABEL_MODES, LabelMode, PaperUpdate
@@ -10,12 +11,7 @@ from greenloc.reestimate.registry import (
     method_options,
     register_update_method,
 )
-from greenloc.reestimate.update import (
-    ReestimationConfig,
-    one_hot,
-    transition_counts,
-    weighted_update,
-)
+from greenloc.reestimate.update import ReestimationConfig, weighted_update
 
 __all__ = ["LABEL_MODES", "UPDATE_METHODS", "AdaptiveUpdate", "LabelMode", "MethodEntry",
            "PaperUpdate", "PlayEvidence", "ReestimationConfig", "UpdateMethod",

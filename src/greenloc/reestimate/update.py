@@ -48,7 +48,6 @@ from greenloc.hmm.stats import (
     house_rate,
     listening_aps,
     one_hot,
-    transition_counts,
 )
 from greenloc.observations import NO_LABEL
 from greenloc.reestimate.rules import Bounded
@@ -241,10 +240,32 @@ def _blend_transitions(transmat: FloatArray, labels: NDArray[np.int64],
     """The engine's transition estimator (:func:`~greenloc.hmm.em.transition_rows`)
     with the paper's blend: each row with moves in the play is blended with their
     shares by ``w_i = w n_i / (n_i + kappa)`` (module notes). ``labels`` are checked."""
-    counts = transition_counts(labels, transmat.shape[0])
-    if cfg.keep_zero_transitions:
-        counts[transmat == 0.0] = 0.0
-    moves = counts.sum(axis=1)
-    share = np.divide(cfg.weight * moves, moves + cfg.transition_pseudocounts,
-                      out=np.zeros_like(moves), where=moves > 0)
-    return transition_rows(counts, (1 - share)[:, None] * transmat, blend=share)
+    counts, prior, share = _blend_terms(np.ascontiguousarray(transmat, dtype=np.float64),
+                                        np.ascontiguousarray(labels, dtype=np.int64),
+                                        cfg.weight, cfg.transition_pseudocounts,
+                                        cfg.keep_zero_transitions)
+    return transition_rows(counts, prior, blend=share)
+
+
+@kernel()
+def _blend_terms(transmat, labels, weight, kappa, keep_zero):  # pragma: no cover - compiled
+    """The play's move counts (the impossible moves dropped if ``keep_zero``), the rows'
+    prior ``(1 - w_i) T_i`` and their shares ``w_i`` (module notes), in one pass; the
+    counts are whole numbers, so their row sums are exact in any order."""
+    n = transmat.shape[0]
+    counts = np.zeros((n, n))
+    for t in range(labels.shape[0] - 1):
+        i, j = labels[t], labels[t + 1]
+        if i != NO_LABEL and j != NO_LABEL and not (keep_zero and transmat[i, j] == 0.0):
+            counts[i, j] += 1.0
+    share = np.zeros(n)
+    prior = np.empty((n, n))
+    for i in range(n):
+        moves = 0.0
+        for j in range(n):
+            moves += counts[i, j]
+        if moves > 0:
+            share[i] = weight * moves / (moves + kappa)
+        for j in range(n):
+            prior[i, j] = (1 - share[i]) * transmat[i, j]
+    return counts, prior, share
