@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from greenloc.errors import GreenlocError
 from greenloc.geometry import NO_LABEL, distance_matrix_m, mean_distance_m
 from greenloc.hmm import GaussianHMM
+from greenloc.hmm.kernel_cache import kernel
 from greenloc.observations import hard_evidence, with_corrections
 from greenloc.reestimate import PaperUpdate, PlayEvidence, UpdateMethod, make_update_method
 
@@ -213,10 +214,12 @@ class AdaptiveLocaliser:
         error_prev = self.error_prev
         n_labels = int((labels != NO_LABEL).sum()) if oracles_on else 0
         if oracles_on and n_labels:
-            evidence = hard_evidence(labels, self.n_states)
             # RSS alone and oracle-fused in one batched call
-            both, proba = self._decode(np.stack([x, x]),
-                                       np.stack([np.zeros_like(evidence), evidence]))
+            pair = np.empty((2, *x.shape))
+            pair[0] = pair[1] = x
+            pair_evidence = np.zeros((2, n_steps, self.n_states))
+            pair_evidence[1] = hard_evidence(labels, self.n_states)
+            both, proba = self._decode(pair, pair_evidence)
             pred_rss, predicted, posterior = both[0], both[1], proba[1]
             error_t = mean_distance_m(self._distances_m, pred_rss, labels)
         else:  # nothing labels the play (or the oracles were off): RSS alone
@@ -246,10 +249,19 @@ class AdaptiveLocaliser:
         labels = np.asarray(states, dtype=np.int64)
         if labels.shape != (n_steps,):
             raise GreenlocError(f"{what} must have shape ({n_steps},), got {labels.shape}")
-        if ((labels < NO_LABEL) | (labels >= self.n_states)).any():
+        if _outside(labels, self.n_states):
             raise GreenlocError(f"{what} must hold locations 0..{self.n_states - 1} or "
                                 f"{NO_LABEL} (none)")
         return labels
+
+
+@kernel()
+def _outside(labels, n_states):  # pragma: no cover - compiled
+    """Whether some label is neither a location in [0, n_states) nor NO_LABEL."""
+    for s in labels:
+        if s < NO_LABEL or s >= n_states:
+            return True
+    return False
 
 
 @functools.lru_cache(maxsize=16)
