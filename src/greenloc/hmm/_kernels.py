@@ -92,31 +92,31 @@ def _emission_tables(means, stds, hearprob):  # pragma: no cover - compiled
 
 
 @kernel(inline="always")
-def _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, out,
-                  r):  # pragma: no cover - compiled
-    """out[r] = log-likelihood of the readings x_b[t] plus evidence[b, t]; a NaN reading
-    adds ``miss[k]`` (log of the AP's miss probability) with hearing when the AP heard at
+def _emission_row(x_t, mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
+                  row):  # pragma: no cover - compiled
+    """row = log-likelihood of the readings x_t plus evidence[b, t]; a NaN reading adds
+    ``miss[k]`` (log of the AP's miss probability) with hearing when the AP heard at
     least once in the sequence (``alive[k]``), nothing otherwise.
 
-    (The tables are indexed, not sliced into rows: a slice per AP and step cost more
-    than the arithmetic.)"""
+    (The tables are indexed, not sliced into a row per AP: those slices cost more than
+    the arithmetic, 2.5x the whole row's time.)"""
     n_aps, n_states = mu.shape
     hearing = miss.shape[0] > 0
     for j in range(n_states):
-        out[r, j] = 0.0
+        row[j] = 0.0
     for k in range(n_aps):
-        xv = x_b[t, k]
+        xv = x_t[k]
         if math.isnan(xv):
             if hearing and alive[k]:
                 for j in range(n_states):
-                    out[r, j] += miss[k, j]
+                    row[j] += miss[k, j]
             continue
         for j in range(n_states):
             z = (xv - mu[k, j]) * inv[k, j]
-            out[r, j] += norm[k, j] - 0.5 * z * z
+            row[j] += norm[k, j] - 0.5 * z * z
     if has_evidence:
         for j in range(n_states):
-            out[r, j] += evidence[b, t, j]
+            row[j] += evidence[b, t, j]
 
 
 @kernel()
@@ -158,8 +158,8 @@ def emission_loglik(x, means, stds, hearprob, evidence, out):  # pragma: no cove
     for bt in prange(n_batch * n_steps):
         b = bt // n_steps
         t = bt - b * n_steps
-        _emission_row(x[b], t, mu, inv, norm, miss, alive[b], evidence, has_evidence, b, out[b],
-                      t)
+        _emission_row(x[b, t], mu, inv, norm, miss, alive[b], evidence, has_evidence, b, t,
+                      out[b, t])
 
 
 # --------------------------------------------------------------------------- helpers
@@ -593,27 +593,29 @@ def _run_bounds(n_batch, n_runs):  # pragma: no cover - compiled
 def _log_tables(startprob, transmat, now):  # pragma: no cover - compiled
     """``log startprob``, ``log transmat`` and its transpose: computed if ``now``, else
     only allocated, for :func:`_fill_log_tables` (N^2 logarithms, which the guarded
-    pass never reads and the scaled forward pass does not either).
-
-    (Outside the parallel kernels: array expressions there become parallel loops of
-    their own, which are slow to compile and gain nothing at this size.)
-    """
-    if not now:
-        n_states = transmat.shape[0]
-        return (np.empty(n_states), np.empty((n_states, n_states)),
-                np.empty((n_states, n_states)))
-    log_transmat = np.log(transmat)
-    return np.log(startprob), log_transmat, np.ascontiguousarray(log_transmat.T)
+    pass never reads and the scaled forward pass does not either)."""
+    n_states = transmat.shape[0]
+    log_start = np.empty(n_states)
+    log_transmat = np.empty((n_states, n_states))
+    log_transmat_t = np.empty((n_states, n_states))
+    if now:
+        _fill_log_tables(startprob, transmat, log_start, log_transmat, log_transmat_t)
+    return log_start, log_transmat, log_transmat_t
 
 
-@kernel()
+@kernel(inline="always")
 def _fill_log_tables(startprob, transmat, log_start, log_transmat,
                      log_transmat_t):  # pragma: no cover - compiled
-    """Fill the tables that :func:`_log_tables` only allocated, as it computes them."""
-    computed = _log_tables(startprob, transmat, True)
-    log_start[:] = computed[0]
-    log_transmat[:, :] = computed[1]
-    log_transmat_t[:, :] = computed[2]
+    """Fill the log tables, as numba's ``np.log`` computes them (a probability of 0 has
+    -inf), in loops: ``np.log``'s array expressions took 7 s more to compile cold."""
+    n_states = transmat.shape[0]
+    for i in range(n_states):
+        log_start[i] = math.log(startprob[i]) if startprob[i] > 0 else -np.inf
+        for j in range(n_states):
+            v = transmat[i, j]
+            lv = math.log(v) if v > 0 else -np.inf
+            log_transmat[i, j] = lv
+            log_transmat_t[j, i] = lv
 
 
 @kernel()
@@ -639,7 +641,8 @@ def _fb_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startprob,
     alive = _sequence_alive(x_b, miss)
     logb = np.empty((n_steps, n_states))
     for t in range(n_steps):
-        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb, t)
+        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
+                      logb[t])
     work = np.empty(n_states)
     work2 = np.empty(n_states)
     work3 = np.empty(n_states)
@@ -702,14 +705,14 @@ def _score_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, startpr
     n_states = mu.shape[1]
     alive = _sequence_alive(x_b, miss)
     rows = np.empty((2, n_states))
-    logb_1 = np.empty((1, n_states))
-    logb_t = logb_1[0]
+    logb_t = np.empty(n_states)
     sb = np.empty(n_states)
     work = np.empty(n_states)
     work2 = np.empty(n_states)
     ll = 0.0
     for t in range(n_steps):
-        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb_1, 0)
+        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
+                      logb_t)
         cur = rows[t & 1]
         prev = rows[(t + 1) & 1]
         if dense:
@@ -762,13 +765,13 @@ def _viterbi_sequence(x_b, mu, inv, norm, miss, evidence, has_evidence, b, log_s
     n_steps = x_b.shape[0]
     n_states = mu.shape[1]
     alive = _sequence_alive(x_b, miss)
-    logb_1 = np.empty((1, n_states))
-    logb_t = logb_1[0]
+    logb_t = np.empty(n_states)
     delta = np.empty(n_states)
     new_delta = np.empty(n_states)
     back = np.empty((n_steps, n_states), dtype=np.int64)
     for t in range(n_steps):
-        _emission_row(x_b, t, mu, inv, norm, miss, alive, evidence, has_evidence, b, logb_1, 0)
+        _emission_row(x_b[t], mu, inv, norm, miss, alive, evidence, has_evidence, b, t,
+                      logb_t)
         if t == 0:
             for j in range(n_states):
                 delta[j] = log_startprob[j] + logb_t[j]
