@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -420,3 +421,45 @@ def test_forget_every_play_lets_a_lesson_fade_while_the_oracles_are_off() -> Non
     assert AdaptiveUpdate().elapse(ref) is ref  # nothing learned yet: unchanged
     with pytest.raises(GreenlocError, match="forget_every"):
         AdaptiveUpdate(forget_every="day")
+
+
+def _numpy_means(settings: Any, ref: GaussianHMM, stats: dict[str, np.ndarray]) -> np.ndarray:
+    """The adaptive update's MAP means as numpy array expressions (what the compiled pass
+    must give, bit for bit)."""
+    mu0, var0 = ref.means_, ref.stds_**2
+    n, total = stats["mass"], stats["sum"]
+    kappa = settings.room_prior
+    known_mu0 = np.where(np.isnan(mu0), 0.0, mu0)
+    resid = np.where(n > 0, total / np.where(n > 0, n, 1.0) - known_mu0, 0.0)
+    offset = np.zeros(mu0.shape[1])
+    if settings.offset_prior is not None:
+        informs = mu0 > settings.offset_min_dbm
+        prec = np.where(informs, n * kappa / (n + kappa) / var0, 0.0)
+        typical = 1.0 / var0.mean(axis=0)
+        offset = (prec * resid).sum(axis=0) / (prec.sum(axis=0)
+                                               + settings.offset_prior * typical)
+        offset = np.where(np.isnan(mu0[0]), 0.0, offset)
+    delta = n * (resid - offset) / (n + kappa)
+    return np.asarray(mu0 + offset + delta, dtype=np.float64)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rooms=st.integers(1, 20), aps=st.integers(1, 14),
+       room_prior=st.floats(0.1, 500.0), offset_prior=st.one_of(st.none(), st.floats(0.1, 1e3)),
+       offset_min_dbm=st.floats(-100.0, -40.0))
+def test_the_map_means_are_numpys_bit_for_bit(seed: int, rooms: int, aps: int,
+                                              room_prior: float, offset_prior: float | None,
+                                              offset_min_dbm: float) -> None:
+    from greenloc.reestimate.adaptive_em import _means
+
+    rng = np.random.default_rng(seed)
+    means = rng.uniform(-95, -35, (rooms, aps))
+    means[:, rng.random(aps) < 0.2] = np.nan
+    ref = GaussianHMM.from_params(np.full(rooms, 1 / rooms), np.full((rooms, rooms), 1 / rooms),
+                                  means, rng.uniform(1.0, 12.0, (rooms, aps)))
+    mass = rng.random((rooms, aps)) * 50 * (rng.random((rooms, aps)) < 0.7)
+    stats = {"mass": mass, "sum": mass * rng.uniform(-95, -35, (rooms, aps))}
+    method = AdaptiveUpdate(room_prior=room_prior, offset_prior=offset_prior,
+                            offset_min_dbm=offset_min_dbm)
+    got = _means(method, ref, stats)
+    assert got.tobytes() == _numpy_means(method, ref, stats).tobytes()

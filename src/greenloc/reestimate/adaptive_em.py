@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from greenloc.geometry import NO_LABEL
 from greenloc.hmm import GaussianHMM
 from greenloc.hmm.em import e_step, transition_rows
+from greenloc.hmm.kernel_cache import kernel
 from greenloc.hmm.stats import (
     GaussianStats,
     clip_hearing,
@@ -77,21 +78,57 @@ def adapted_model(settings: AdaptiveSettings, reference: GaussianHMM,
 def _means(settings: AdaptiveSettings, ref: GaussianHMM,
            stats: Mapping[str, FloatArray]) -> FloatArray:
     """MAP means of the known APs (room deviations, plus the offset if asked for)."""
-    mu0, var0 = ref.means_, ref.stds_**2
-    n, total = stats["mass"], stats["sum"]
-    kappa = settings.room_prior
-    known_mu0 = np.where(np.isnan(mu0), 0.0, mu0)  # (np.nan_to_num: the same, 10 us slower)
-    resid = np.where(n > 0, total / np.where(n > 0, n, 1.0) - known_mu0, 0.0)
-    offset = np.zeros(mu0.shape[1])
-    if settings.offset_prior is not None:
-        informs = mu0 > settings.offset_min_dbm  # (False where NaN)
-        prec = np.where(informs, n * kappa / (n + kappa) / var0, 0.0)
-        typical = 1.0 / var0.mean(axis=0)
-        offset = (prec * resid).sum(axis=0) / (prec.sum(axis=0)
-                                               + settings.offset_prior * typical)
-        offset = np.where(np.isnan(mu0[0]), 0.0, offset)
-    delta = n * (resid - offset) / (n + kappa)
-    return np.asarray(mu0 + offset + delta, dtype=np.float64)
+    offset_prior = settings.offset_prior
+    means: FloatArray = _map_means(
+        np.ascontiguousarray(ref.means_), np.ascontiguousarray(ref.stds_),
+        np.ascontiguousarray(stats["mass"], dtype=np.float64),
+        np.ascontiguousarray(stats["sum"], dtype=np.float64), float(settings.room_prior),
+        offset_prior is not None, 0.0 if offset_prior is None else float(offset_prior),
+        float(settings.offset_min_dbm))
+    return means
+
+
+@kernel()
+def _map_means(mu0, stds, n, total, kappa, use_offset, offset_prior,
+               offset_min_dbm):  # pragma: no cover - compiled
+    """:func:`_means` in one pass, each operation as numpy's array expressions of it
+    did (their column sums in row order, as numpy reduces a C array's first axis): per
+    (room, AP) the residual ``r = total / n - mu0`` (0 without readings, 0 for mu0 where
+    NaN); per AP the offset ``sum_j p r / (sum_j p + offset_prior / mean_j var0)``, ``p
+    = (n kappa / (n + kappa)) / var0`` where ``mu0 > offset_min_dbm`` (0 elsewhere and
+    for an AP left out); then ``mu0 + offset + n (r - offset) / (n + kappa)``."""
+    n_rooms, n_aps = mu0.shape
+    resid = np.empty((n_rooms, n_aps))
+    for j in range(n_rooms):
+        for k in range(n_aps):
+            m = mu0[j, k]
+            known = 0.0 if math.isnan(m) else m
+            resid[j, k] = total[j, k] / n[j, k] - known if n[j, k] > 0 else 0.0
+    offset = np.zeros(n_aps)
+    if use_offset:
+        for k in range(n_aps):
+            var_sum = 0.0
+            num = 0.0
+            den = 0.0
+            for j in range(n_rooms):
+                var0 = stds[j, k] * stds[j, k]
+                p = (n[j, k] * kappa / (n[j, k] + kappa)) / var0 \
+                    if mu0[j, k] > offset_min_dbm else 0.0
+                if j == 0:
+                    var_sum, num, den = var0, p * resid[j, k], p
+                else:
+                    var_sum += var0
+                    num += p * resid[j, k]
+                    den += p
+            typical = 1.0 / (var_sum / n_rooms)
+            off = num / (den + offset_prior * typical)
+            offset[k] = 0.0 if math.isnan(mu0[0, k]) else off
+    out = np.empty((n_rooms, n_aps))
+    for j in range(n_rooms):
+        for k in range(n_aps):
+            delta = n[j, k] * (resid[j, k] - offset[k]) / (n[j, k] + kappa)
+            out[j, k] = mu0[j, k] + offset[k] + delta
+    return out
 
 
 def weak_windows(evidence: PlayEvidence) -> NDArray[np.bool_]:
