@@ -183,8 +183,9 @@ _PAIRWISE_BLOCK = 128
 
 
 @kernel()
-def _row_sum(row):  # pragma: no cover - compiled
-    """``row.sum()`` as numpy adds a contiguous row, so that the sums are numpy's bit for
+def numpy_sum(row):  # pragma: no cover - compiled
+    """``row.sum()`` as numpy adds a contiguous row (for kernels that must give numpy's
+    bits), so that the sums are numpy's bit for
     bit: pairwise, eight running sums in a block of at most 128 values, a longer row
     halved (the halves' lengths multiples of 8) until its parts are blocks. (The halving
     runs on a stack of its own: numba's cache mishandles recursive functions.)"""
@@ -268,15 +269,15 @@ def _transition_rows(moves, prior, blend, zeros_of, otherwise):  # pragma: no co
             for j in range(n):
                 rows[i, j] = counts[j] + prior[i, j]
         else:
-            total_moves = _row_sum(counts)
+            total_moves = numpy_sum(counts)
             for j in range(n):
                 share = blend[i] * counts[j] / total_moves if total_moves > 0 else 0.0
                 rows[i, j] = prior[i, j] + share
-        total = _row_sum(rows[i])
+        total = numpy_sum(rows[i])
         if total == 0:
             for j in range(n):
                 rows[i, j] = otherwise[i, j] if otherwise.shape[0] > 0 else (1.0 if i == j else 0.0)
-            total = _row_sum(rows[i])
+            total = numpy_sum(rows[i])
         for j in range(n):
             rows[i, j] = rows[i, j] / total
     return rows

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from greenloc.geometry import NO_LABEL
 from greenloc.hmm import GaussianHMM
-from greenloc.hmm.em import e_step, transition_rows
+from greenloc.hmm.em import e_step, numpy_sum, transition_rows
 from greenloc.hmm.kernel_cache import kernel
 from greenloc.hmm.stats import (
     GaussianStats,
@@ -92,7 +92,7 @@ def _means(settings: AdaptiveSettings, ref: GaussianHMM,
 def _map_means(mu0, stds, n, total, kappa, use_offset, offset_prior,
                offset_min_dbm):  # pragma: no cover - compiled
     """:func:`_means` in one pass, each operation as numpy's array expressions of it
-    did (their column sums in row order, as numpy reduces a C array's first axis): per
+    did for C arrays (their column sums as numpy's, :func:`_column_sum`): per
     (room, AP) the residual ``r = total / n - mu0`` (0 without readings, 0 for mu0 where
     NaN); per AP the offset ``sum_j p r / (sum_j p + offset_prior / mean_j var0)``, ``p
     = (n kappa / (n + kappa)) / var0`` where ``mu0 > offset_min_dbm`` (0 elsewhere and
@@ -106,22 +106,17 @@ def _map_means(mu0, stds, n, total, kappa, use_offset, offset_prior,
             resid[j, k] = total[j, k] / n[j, k] - known if n[j, k] > 0 else 0.0
     offset = np.zeros(n_aps)
     if use_offset:
+        var0 = np.empty(n_rooms)
+        p = np.empty(n_rooms)
+        pr = np.empty(n_rooms)
         for k in range(n_aps):
-            var_sum = 0.0
-            num = 0.0
-            den = 0.0
             for j in range(n_rooms):
-                var0 = stds[j, k] * stds[j, k]
-                p = (n[j, k] * kappa / (n[j, k] + kappa)) / var0 \
+                var0[j] = stds[j, k] * stds[j, k]
+                p[j] = (n[j, k] * kappa / (n[j, k] + kappa)) / var0[j] \
                     if mu0[j, k] > offset_min_dbm else 0.0
-                if j == 0:
-                    var_sum, num, den = var0, p * resid[j, k], p
-                else:
-                    var_sum += var0
-                    num += p * resid[j, k]
-                    den += p
-            typical = 1.0 / (var_sum / n_rooms)
-            off = num / (den + offset_prior * typical)
+                pr[j] = p[j] * resid[j, k]
+            typical = 1.0 / (_column_sum(var0, n_aps) / n_rooms)
+            off = _column_sum(pr, n_aps) / (_column_sum(p, n_aps) + offset_prior * typical)
             offset[k] = 0.0 if math.isnan(mu0[0, k]) else off
     out = np.empty((n_rooms, n_aps))
     for j in range(n_rooms):
@@ -129,6 +124,18 @@ def _map_means(mu0, stds, n, total, kappa, use_offset, offset_prior,
             delta = n[j, k] * (resid[j, k] - offset[k]) / (n[j, k] + kappa)
             out[j, k] = mu0[j, k] + offset[k] + delta
     return out
+
+
+@kernel()
+def _column_sum(column, n_columns):  # pragma: no cover - compiled
+    """numpy's sum over the first axis of a C array of ``n_columns`` columns, for one
+    column: in row order, or pairwise when it is the only one (then contiguous)."""
+    if n_columns == 1:
+        return numpy_sum(column)
+    total = column[0]
+    for j in range(1, column.shape[0]):
+        total += column[j]
+    return total
 
 
 def weak_windows(evidence: PlayEvidence) -> NDArray[np.bool_]:
