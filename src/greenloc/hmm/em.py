@@ -184,11 +184,11 @@ _PAIRWISE_BLOCK = 128
 
 @kernel()
 def numpy_sum(row):  # pragma: no cover - compiled
-    """``row.sum()`` as numpy adds a contiguous row (for kernels that must give numpy's
-    bits), so that the sums are numpy's bit for
-    bit: pairwise, eight running sums in a block of at most 128 values, a longer row
-    halved (the halves' lengths multiples of 8) until its parts are blocks. (The halving
-    runs on a stack of its own: numba's cache mishandles recursive functions.)"""
+    """``row.sum()`` as numpy adds a contiguous row, bit for bit (for the kernels whose
+    sums must be numpy's): pairwise, eight running sums in a block of at most 128
+    values, a longer row halved (the halves' lengths multiples of 8) until its parts are
+    blocks. (The halving runs on a stack of its own: numba's cache mishandles recursive
+    functions.)"""
     n = row.shape[0]
     if n <= _PAIRWISE_BLOCK:
         return _block_sum(row, 0, n)
