@@ -226,3 +226,21 @@ def test_run_learns_corrections_in_plays_with_the_oracles_off(tmp_path: Path) ->
     later = ~upto
     assert (windows.loc[later, "probability"] - plain_windows.loc[later, "probability"]
             ).abs().max() > 1e-6
+
+
+def test_a_pool_left_at_once_leaves_no_python_warnings_after_greenlocs_line() -> None:
+    """A second Ctrl-C exits at once and leaves the pool's semaphores to multiprocessing's
+    resource tracker: under the command line it removes them without warning about each
+    (the flake of a CI run: four such warnings after greenloc's one line)."""
+    script = ("import os, multiprocessing as mp\n"
+              "from greenloc.cli import _quiet_resource_tracker\n"
+              "_quiet_resource_tracker()\n"
+              "lock = mp.get_context('spawn').Lock()\n"
+              "os._exit(0)\n")
+    import subprocess
+    import sys
+
+    # the tracker holds the pipe too: run() returns once it has exited (without the
+    # quieting its stderr holds "There appear to be 1 leaked semaphore objects")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60)
+    assert done.returncode == 0 and done.stderr == b""

@@ -132,6 +132,21 @@ def _distinct(option: str, values: Sequence[Any]) -> None:
 def main() -> None:
     """Energy-aware adaptive indoor localisation (HMM + reinforcement-learning controller)."""
     warnings.showwarning = _show_warning
+    _quiet_resource_tracker()
+
+
+_TRACKER_WARNINGS = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+def _quiet_resource_tracker() -> None:
+    """A study stopped at once (a second Ctrl-C) leaves its pool's semaphores to
+    multiprocessing's resource tracker, which removes them and warns about each, in
+    Python's words, after greenloc's one line: those warnings are not shown. The tracker
+    takes this interpreter's warning options when it starts."""
+    warnings.filterwarnings("ignore", category=UserWarning,
+                            module="multiprocessing.resource_tracker")
+    if _TRACKER_WARNINGS not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_WARNINGS)
 
 
 _python_showwarning = warnings.showwarning
